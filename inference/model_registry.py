@@ -1,0 +1,108 @@
+"""The models this extension knows, and a check of each one the user has installed.
+
+Learned models are ONNX files in the user's models folder; each carries its contract (names, shapes,
+version) in its metadata under ``charphoto.contract``. ``check_models`` reports, per model, whether the
+file was found and whether its contract checks out, for the preferences' status list and the pipeline.
+"""
+
+import json
+import os
+from dataclasses import dataclass
+
+CONTRACT_KEY = "charphoto.contract"
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    key: str  # contract name written into the ONNX metadata
+    filename: str
+    label: str
+    inputs: tuple  # ((name, shape with None for free axes), ...)
+    outputs: tuple
+
+
+LEARNED_MODELS = (
+    ModelSpec("pifu_geometry_filter", "pifu_geometry_filter.onnx", "PIFu geometry (image encoder)",
+              (("image", (1, 4, 512, 512)),), (("features", (1, 256, 128, 128)),)),
+    ModelSpec("pifu_geometry_query", "pifu_geometry_query.onnx", "PIFu geometry (surface query)",
+              (("features", (1, 256, 128, 128)), ("points", (1, 3, None))), (("occupancy", (1, 1, None)),)),
+    ModelSpec("pifu_colour_filter", "pifu_colour_filter.onnx", "PIFu colour (image encoder)",
+              (("image", (1, 4, 512, 512)), ("geometry_features", (1, 256, 128, 128))),
+              (("features", (1, 512, 128, 128)),)),
+    ModelSpec("pifu_colour_query", "pifu_colour_query.onnx", "PIFu colour (colour query)",
+              (("features", (1, 512, 128, 128)), ("points", (1, 3, None))), (("rgb", (1, 3, None)),)),
+    ModelSpec("hmr", "hmr.onnx", "HMR / SPIN pose and shape regressor",
+              (("image", (1, 3, 224, 224)),),
+              (("rotmat", (1, 24, 3, 3)), ("betas", (1, 10)), ("camera", (1, 3)))),
+)
+
+
+@dataclass
+class ModelStatus:
+    spec: ModelSpec
+    path: str
+    found: bool
+    ok: bool
+    message: str
+
+
+def _shape_matches(expected, found):
+    if len(expected) != len(found):
+        return False
+    return all(e is None or not isinstance(f, int) or e == f for e, f in zip(expected, found))
+
+
+def check_onnx_contract(spec, path):
+    """Return '' when ``path`` honours ``spec``, else a message naming the file and what differs."""
+    import onnxruntime as ort
+
+    name = os.path.basename(path)
+    opts = ort.SessionOptions()
+    opts.log_severity_level = 3
+    try:
+        sess = ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
+    except Exception as err:  # onnxruntime raises its own exception types for damaged files
+        return f"{name}: not a readable ONNX model ({str(err).splitlines()[0][:200]})"
+    meta = sess.get_modelmeta().custom_metadata_map
+    contract = meta.get(CONTRACT_KEY)
+    if contract is None:
+        return f"{name}: no '{CONTRACT_KEY}' metadata; export it with the tools/ export commands"
+    try:
+        contract_name = json.loads(contract).get("name")
+    except (ValueError, AttributeError):
+        return f"{name}: its '{CONTRACT_KEY}' metadata is not valid JSON"
+    if contract_name != spec.key:
+        return f"{name}: holds contract '{contract_name}', expected '{spec.key}'"
+    for kind, expected, found in (("input", spec.inputs, sess.get_inputs()),
+                                  ("output", spec.outputs, sess.get_outputs())):
+        found_by_name = {f.name: f for f in found}
+        for ename, eshape in expected:
+            f = found_by_name.get(ename)
+            if f is None:
+                return f"{name}: {kind} '{ename}' missing (found {sorted(found_by_name)})"
+            if not _shape_matches(eshape, f.shape):
+                exp = tuple("N" if e is None else e for e in eshape)
+                return f"{name}: {kind} '{ename}' has shape {tuple(f.shape)}, expected {exp}"
+            if f.type != "tensor(float)":
+                return f"{name}: {kind} '{ename}' is {f.type}, expected tensor(float)"
+    return ""
+
+
+_cache = {}
+
+
+def check_models(models_dir):
+    """Status of every learned model in ``models_dir``; cached by file modification time."""
+    rows = []
+    for spec in LEARNED_MODELS:
+        path = os.path.join(models_dir or "", spec.filename)
+        if not models_dir or not os.path.isfile(path):
+            rows.append(ModelStatus(spec, path, False, False, "not found"))
+            continue
+        key = (path, os.path.getmtime(path), os.path.getsize(path))
+        msg = _cache.get(key)
+        if msg is None:
+            msg = check_onnx_contract(spec, path)
+            _cache[key] = msg
+        rows.append(ModelStatus(spec, path, True, not msg, msg or "ok"))
+    return rows

@@ -1,0 +1,1 @@
+"""bpy-free rigging core: body models, skinning, weight transfer, un-posing, the Character record."""

@@ -1,0 +1,1 @@
+"""The Blender-building layer (bpy): turns a core ``Character`` into Blender data, mocap, exports."""
