@@ -9,7 +9,10 @@ import json
 import os
 from dataclasses import dataclass
 
+from ..errors import ModelError
+
 CONTRACT_KEY = "charphoto.contract"
+CONTRACT_VERSION = 1  # bump together with tools/export_learned.py when a contract changes
 
 
 @dataclass(frozen=True)
@@ -23,11 +26,11 @@ class ModelSpec:
 
 LEARNED_MODELS = (
     ModelSpec("pifu_geometry_filter", "pifu_geometry_filter.onnx", "PIFu geometry (image encoder)",
-              (("image", (1, 4, 512, 512)),), (("features", (1, 256, 128, 128)),)),
+              (("image", (1, 3, 512, 512)),), (("features", (1, 256, 128, 128)),)),
     ModelSpec("pifu_geometry_query", "pifu_geometry_query.onnx", "PIFu geometry (surface query)",
               (("features", (1, 256, 128, 128)), ("points", (1, 3, None))), (("occupancy", (1, 1, None)),)),
     ModelSpec("pifu_colour_filter", "pifu_colour_filter.onnx", "PIFu colour (image encoder)",
-              (("image", (1, 4, 512, 512)), ("geometry_features", (1, 256, 128, 128))),
+              (("image", (1, 3, 512, 512)), ("geometry_features", (1, 256, 128, 128))),
               (("features", (1, 512, 128, 128)),)),
     ModelSpec("pifu_colour_query", "pifu_colour_query.onnx", "PIFu colour (colour query)",
               (("features", (1, 512, 128, 128)), ("points", (1, 3, None))), (("rgb", (1, 3, None)),)),
@@ -68,11 +71,16 @@ def check_onnx_contract(spec, path):
     if contract is None:
         return f"{name}: no '{CONTRACT_KEY}' metadata; export it with the tools/ export commands"
     try:
-        contract_name = json.loads(contract).get("name")
+        parsed = json.loads(contract)
+        contract_name = parsed.get("name")
+        version = parsed.get("version")
     except (ValueError, AttributeError):
         return f"{name}: its '{CONTRACT_KEY}' metadata is not valid JSON"
     if contract_name != spec.key:
         return f"{name}: holds contract '{contract_name}', expected '{spec.key}'"
+    if version != CONTRACT_VERSION:
+        return (f"{name}: contract version {version}, this extension needs version {CONTRACT_VERSION}; "
+                "re-export it with tools/export_learned.py")
     for kind, expected, found in (("input", spec.inputs, sess.get_inputs()),
                                   ("output", spec.outputs, sess.get_outputs())):
         found_by_name = {f.name: f for f in found}
@@ -106,3 +114,56 @@ def check_models(models_dir):
             _cache[key] = msg
         rows.append(ModelStatus(spec, path, True, not msg, msg or "ok"))
     return rows
+
+
+SPECS = {s.key: s for s in LEARNED_MODELS}
+
+
+def session_options(threads=0):
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.log_severity_level = 3
+    opts.intra_op_num_threads = int(threads or 0)
+    opts.inter_op_num_threads = 1
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    return opts
+
+
+def open_model(key, models_dir=None, path=None, threads=0):
+    """An onnxruntime session for model ``key`` after its contract checks out; ModelError otherwise.
+
+    Give ``models_dir`` (the spec's file name inside it) or an explicit ``path``.
+    """
+    import onnxruntime as ort
+
+    spec = SPECS[key]
+    path = path or os.path.join(models_dir or "", spec.filename)
+    if not os.path.isfile(path):
+        raise ModelError(f"{spec.label}: '{spec.filename}' not found in the learned models folder "
+                         f"({os.path.dirname(path) or 'not set'}); export it with tools/export_learned.py")
+    msg = check_onnx_contract(spec, path)
+    if msg:
+        raise ModelError(f"{spec.label}: {msg}")
+    try:
+        return ort.InferenceSession(path, session_options(threads), providers=["CPUExecutionProvider"])
+    except Exception as err:
+        raise ModelError(f"{spec.label}: {os.path.basename(path)} cannot be loaded "
+                         f"({str(err).splitlines()[0][:200]})") from None
+
+
+def run_checked(session, feeds, what):
+    """Run ``session`` and return its outputs by name; a non-finite output is a ModelError naming it."""
+    import numpy as np
+
+    try:
+        outs = session.run(None, feeds)
+    except Exception as err:  # onnxruntime's own exception types (bad shapes at run time and the like)
+        raise ModelError(f"{what}: inference failed ({str(err).splitlines()[0][:300]})") from None
+    named = {}
+    for meta, value in zip(session.get_outputs(), outs):
+        if not np.all(np.isfinite(value)):
+            raise ModelError(f"{what}: output '{meta.name}' holds NaN or infinite values; "
+                             "the model file is damaged or was exported wrongly")
+        named[meta.name] = value
+    return named

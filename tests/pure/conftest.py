@@ -28,4 +28,4 @@ _install_package_alias()
 @pytest.fixture(scope="session", autouse=True)
 def _no_bpy_in_pure_tier():
     yield
-    assert "bpy" not in sys.modules, "the pure tier imported bpy: the core must stay bpy-free"
+    assert "bpy" not in sys.modules, f"the pure tier imported bpy ({sys.modules.get('bpy')}): the core must stay bpy-free"

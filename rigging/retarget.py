@@ -1,0 +1,599 @@
+"""Retarget a BVH clip onto a character's skeleton (no bpy).
+
+Both skeletons are described in one convention: world rest positions in a Y-up frame with the body
+facing +Z (the body model's frame, and what BVH files use), local rotations relative to the rest pose.
+
+1. Each skeleton's joints get *roles* (hips, spine, chest, neck, head, thigh.L, shin.L, …) from an
+   explicit bone map (CMU MotionBuilder-style, Mixamo, SMPL, the built-in Anny/MPFB2 rigs) or, for any
+   other humanoid, from its hierarchy, side (names like L/R/_l/Left, else the X position) and position.
+2. For each role both have, a fixed *rest correction* C turns the target's rest bone direction onto the
+   source's (T-pose vs A-pose); hips and chest align a second axis (left-right) too.
+3. Per frame the target bone's world rotation is the source bone's world rotation times C, then swung so
+   the target bone points exactly where the source bone points (source directions come from the source's
+   own forward kinematics, so unmapped source joints in between are accounted for). Unmapped target
+   joints keep their rest pose relative to their parent. Local rotations follow from the world ones.
+4. Root motion is the source hips' trajectory scaled by the leg-length ratio, starting from where the
+   character stands; the floor (lowest foot/toe joint over the clip) is matched to the character's.
+5. Clips are resampled to the scene's frame rate (slerp for rotations, linear for positions).
+"""
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from . import bvh as bvh_mod
+
+SIDES = ("L", "R")
+LIMB_ROLES = ("thigh", "shin", "foot", "toe", "clavicle", "upper_arm", "forearm", "hand")
+CENTRE_ROLES = ("hips", "spine", "spine1", "chest", "neck", "head")
+ROLES = CENTRE_ROLES + tuple(f"{r}.{s}" for s in SIDES for r in LIMB_ROLES)
+
+# Which role a role's bone points to: the first of these both skeletons have (else the bone's tail).
+_NEXT = {
+    "hips": ("spine", "spine1", "chest", "neck", "head"),
+    "spine": ("spine1", "chest", "neck", "head"),
+    "spine1": ("chest", "neck", "head"),
+    "chest": ("neck", "head"),
+    "neck": ("head",),
+    "head": (),
+}
+for _s in SIDES:
+    _NEXT.update({
+        f"thigh.{_s}": (f"shin.{_s}", f"foot.{_s}"), f"shin.{_s}": (f"foot.{_s}",), f"foot.{_s}": (f"toe.{_s}",),
+        f"toe.{_s}": (), f"clavicle.{_s}": (f"upper_arm.{_s}", f"forearm.{_s}", f"hand.{_s}"),
+        f"upper_arm.{_s}": (f"forearm.{_s}", f"hand.{_s}"), f"forearm.{_s}": (f"hand.{_s}",), f"hand.{_s}": (),
+    })
+
+
+def _sided(table):
+    """Expand {role: pattern-with-{Side}/{S}/{s}} into {role.L/.R: name}."""
+    out = {}
+    for role, name in table.items():
+        if "{" not in name:
+            out[role] = name
+            continue
+        for s, side, lower in (("L", "Left", "l"), ("R", "Right", "r")):
+            out[f"{role}.{s}"] = name.format(Side=side, S=s, s=lower, side=side.lower())
+    return out
+
+
+# role → bone name, per naming convention
+BONE_MAPS = {
+    "cmu": _sided({
+        "hips": "Hips", "spine": "LowerBack", "spine1": "Spine", "chest": "Spine1", "neck": "Neck",
+        "head": "Head", "thigh": "{Side}UpLeg", "shin": "{Side}Leg", "foot": "{Side}Foot",
+        "toe": "{Side}ToeBase", "clavicle": "{Side}Shoulder", "upper_arm": "{Side}Arm",
+        "forearm": "{Side}ForeArm", "hand": "{Side}Hand",
+    }),
+    "mixamo": _sided({
+        "hips": "Hips", "spine": "Spine", "spine1": "Spine1", "chest": "Spine2", "neck": "Neck",
+        "head": "Head", "thigh": "{Side}UpLeg", "shin": "{Side}Leg", "foot": "{Side}Foot",
+        "toe": "{Side}ToeBase", "clavicle": "{Side}Shoulder", "upper_arm": "{Side}Arm",
+        "forearm": "{Side}ForeArm", "hand": "{Side}Hand",
+    }),
+    "smpl": _sided({
+        "hips": "pelvis", "spine": "spine1", "spine1": "spine2", "chest": "spine3", "neck": "neck",
+        "head": "head", "thigh": "{side}_hip", "shin": "{side}_knee", "foot": "{side}_ankle",
+        "toe": "{side}_foot", "clavicle": "{side}_collar", "upper_arm": "{side}_shoulder",
+        "forearm": "{side}_elbow", "hand": "{side}_wrist",
+    }),
+    # MPFB2 "default" rig (the Anny body model's own skeleton)
+    "anny": _sided({
+        "hips": "root", "spine": "spine05", "spine1": "spine03", "chest": "spine01", "neck": "neck01",
+        "head": "head", "thigh": "upperleg01.{S}", "shin": "lowerleg01.{S}", "foot": "foot.{S}",
+        "toe": "toe1-1.{S}", "clavicle": "clavicle.{S}", "upper_arm": "upperarm01.{S}",
+        "forearm": "lowerarm01.{S}", "hand": "wrist.{S}",
+    }),
+    # MPFB2 "game_engine" rig (Unreal-style names)
+    "game_engine": _sided({
+        "hips": "pelvis", "spine": "spine_01", "spine1": "spine_02", "chest": "spine_03", "neck": "neck_01",
+        "head": "head", "thigh": "thigh_{s}", "shin": "calf_{s}", "foot": "foot_{s}", "toe": "ball_{s}",
+        "clavicle": "clavicle_{s}", "upper_arm": "upperarm_{s}", "forearm": "lowerarm_{s}", "hand": "hand_{s}",
+    }),
+}
+_CORE = ("hips", "thigh.L", "thigh.R", "shin.L", "shin.R", "upper_arm.L", "upper_arm.R", "forearm.L",
+         "forearm.R", "head")
+
+
+def _strip_namespace(name):
+    return name.rsplit(":", 1)[-1].rsplit("|", 1)[-1]
+
+
+@dataclass
+class Skeleton:
+    names: list
+    parents: np.ndarray      # (J,), parents first, root -1
+    rest: np.ndarray         # (J, 3) world rest positions, Y-up, facing +Z
+    tails: np.ndarray        # (J, 3) world rest tail of each joint, NaN where unknown
+
+    @classmethod
+    def from_clip(cls, clip):
+        return cls(list(clip.names), np.asarray(clip.parents), clip.rest_positions(), clip.rest_tails())
+
+    @classmethod
+    def from_character(cls, character):
+        tails = getattr(character, "joint_tails", None)
+        rest = np.asarray(character.rest_joints, dtype=np.float64)
+        tails = np.full_like(rest, np.nan) if tails is None else np.asarray(tails, dtype=np.float64)
+        return cls(list(character.joint_names), np.asarray(character.parents), rest, tails)
+
+    def children(self):
+        ch = [[] for _ in self.names]
+        for j, p in enumerate(self.parents):
+            if p >= 0:
+                ch[p].append(j)
+        return ch
+
+
+# ---------------------------------------------------------------- role assignment
+
+def _name_side(name):
+    """'L', 'R' or None from a bone name's side marker."""
+    n = _strip_namespace(name)
+    low = n.lower()
+    if "left" in low:
+        return "L"
+    if "right" in low:
+        return "R"
+    m = re.search(r"(?:^|[._\-\s])([lr])(?:$|[._\-\s\d])", n, re.IGNORECASE) or re.match(r"^([LR])[A-Z]", n)
+    if m:
+        return m.group(1).upper()
+    m = re.search(r"[a-z]([LR])\d*$", n)      # camelCase tail: "thighL", "armR2"
+    return m.group(1) if m else None
+
+
+def _explicit_roles(skel):
+    """(role → joint index, convention) for the naming convention that matches best, or (None, None)."""
+    stripped = {_strip_namespace(n).lower(): j for j, n in enumerate(skel.names)}
+    best, best_name, best_score = None, None, 0
+    for conv, table in BONE_MAPS.items():
+        roles = {r: stripped[n.lower()] for r, n in table.items() if n.lower() in stripped}
+        core = sum(r in roles for r in _CORE)
+        score = core * 100 + len(roles)
+        if core >= 8 and "hips" in roles and score > best_score:
+            best, best_name, best_score = roles, conv, score
+    if best is not None and best_name in ("cmu", "mixamo"):
+        # CMU and Mixamo share names; which spine bone carries the collars decides between them
+        ch = skel.parents
+        clav = [best[r] for r in ("clavicle.L", "upper_arm.L") if r in best]
+        if clav:
+            carrier = ch[clav[0]]
+            alt = "mixamo" if best_name == "cmu" else "cmu"
+            alt_roles = {r: stripped[n.lower()] for r, n in BONE_MAPS[alt].items() if n.lower() in stripped}
+            if best.get("chest") != carrier and alt_roles.get("chest") == carrier:
+                best, best_name = alt_roles, alt
+    return best, best_name
+
+
+def _subtree_extents(skel):
+    J = len(skel.names)
+    pts = np.where(np.isnan(skel.tails), skel.rest, skel.tails)
+    lo = np.minimum(skel.rest[:, 1], pts[:, 1]).copy()
+    hi = np.maximum(skel.rest[:, 1], pts[:, 1]).copy()
+    for j in range(J - 1, 0, -1):
+        p = skel.parents[j]
+        lo[p] = min(lo[p], lo[j])
+        hi[p] = max(hi[p], hi[j])
+    return lo, hi
+
+
+def _chain(start, children, key):
+    """Follow from ``start`` down the child that maximises ``key`` until a leaf."""
+    out = [start]
+    while children[out[-1]]:
+        out.append(max(children[out[-1]], key=key))
+    return out
+
+
+def _outgoing_length(skel, children, j):
+    if children[j]:
+        return max(np.linalg.norm(skel.rest[c] - skel.rest[j]) for c in children[j])
+    t = skel.tails[j]
+    return 0.0 if np.isnan(t).any() else float(np.linalg.norm(t - skel.rest[j]))
+
+
+def fallback_roles(skel):
+    """Roles of an unknown humanoid skeleton from its hierarchy, sides and rest positions."""
+    children = skel.children()
+    P = skel.rest
+    lo, hi = _subtree_extents(skel)
+    H = max(hi[0] - lo[0], 1e-9)
+    # hips: the first joint (from the root) that branches
+    hips = 0
+    while len(children[hips]) == 1:
+        hips = children[hips][0]
+    roles = {"hips": hips}
+    hy = P[hips, 1]
+    legs = [c for c in children[hips] if hy - lo[c] > 0.3 * H and hi[c] - hy < 0.15 * H]
+    ups = [c for c in children[hips] if c not in legs and hi[c] - hy > 0.15 * H]
+    if not ups:
+        return roles
+    spine_root = max(ups, key=lambda c: hi[c])
+    spine = _chain(spine_root, children, key=lambda c: hi[c])
+    # arms: branches off the spine chain that reach sideways
+    arms, chest = [], None
+    for k, s in enumerate(spine):
+        for c in children[s]:
+            if k + 1 < len(spine) and c == spine[k + 1]:
+                continue
+            sub = _subtree(children, c)
+            if np.abs(P[sub, 0] - P[s, 0]).max() > 0.15 * H:
+                arms.append((s, c, sub))
+    if arms:
+        chest = arms[0][0]
+        roles["chest"] = chest
+        ci = spine.index(chest)
+        between = spine[:ci]
+        if between:
+            roles["spine"] = between[0]
+        if len(between) >= 2:
+            roles["spine1"] = between[max(1, len(between) // 2)]
+        upper = spine[ci + 1:]
+    else:
+        upper = spine[len(spine) // 2:]
+    if upper:
+        heads = [j for j in upper if _outgoing_length(skel, children, j) >= 0.04 * H]
+        head = heads[-1] if heads else upper[-1]
+        roles["head"] = head
+        if upper[0] != head:
+            roles["neck"] = upper[0]
+
+    forward = np.array([0.0, 0.0, 1.0])
+    leg_chains = [_chain(c, children, key=lambda j: -lo[j]) for c in legs]
+    toe_dirs = []
+    for chain in leg_chains:
+        feet = [j for j in chain if P[j, 1] <= lo[chain[0]] + 0.15 * (P[chain[0], 1] - lo[chain[0]])]
+        if len(feet) >= 2:
+            d = P[feet[-1]] - P[feet[0]]
+            d[1] = 0
+            if np.linalg.norm(d) > 1e-6:
+                toe_dirs.append(d / np.linalg.norm(d))
+    if toe_dirs:
+        f = np.mean(toe_dirs, axis=0)
+        if np.linalg.norm(f) > 1e-6:
+            forward = f / np.linalg.norm(f)
+    left_axis = np.cross([0.0, 1.0, 0.0], forward)
+
+    def side_of(chain_root, sub):
+        s = _name_side(skel.names[chain_root])
+        if s is None:
+            x = np.dot(P[sub].mean(axis=0) - P[hips], left_axis)
+            s = "L" if x > 0 else "R"
+        return s
+
+    for chain in leg_chains:
+        side = side_of(chain[0], _subtree(children, chain[0]))
+        top, bottom = P[chain[0], 1], lo[chain[0]]
+        hl = top - bottom
+        thigh_i = max(i for i, j in enumerate(chain) if P[j, 1] >= top - 0.1 * hl)
+        foot_c = [i for i, j in enumerate(chain) if i > thigh_i and P[j, 1] <= bottom + 0.15 * hl]
+        if not foot_c:
+            continue
+        foot_i = foot_c[0]
+        roles[f"thigh.{side}"] = chain[thigh_i]
+        roles[f"foot.{side}"] = chain[foot_i]
+        mid = 0.5 * (P[chain[thigh_i], 1] + P[chain[foot_i], 1])
+        knees = range(thigh_i + 1, foot_i)
+        if knees:
+            roles[f"shin.{side}"] = chain[min(knees, key=lambda i: abs(P[chain[i], 1] - mid))]
+        if foot_i + 1 < len(chain):
+            roles[f"toe.{side}"] = chain[foot_i + 1]
+
+    for s, c, sub in arms:
+        side = side_of(c, sub)
+        chain = _chain(c, children, key=lambda j: np.abs(P[_subtree(children, j), 0] - P[s, 0]).max())
+        hand_i = next((i for i, j in enumerate(chain) if len(children[j]) >= 2), None)
+        if hand_i is None:
+            long = [i for i, j in enumerate(chain) if _outgoing_length(skel, children, j) > 0.02 * H]
+            hand_i = long[-1] if long else len(chain) - 1
+        if hand_i < 2:
+            continue
+        pts = np.vstack([P[s], P[chain]])
+        dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])[1:]
+        frac = dist / max(dist[hand_i], 1e-9)
+        ua = min(range(hand_i - 1), key=lambda i: abs(frac[i] - 0.3))
+        fa = min(range(ua + 1, hand_i), key=lambda i: abs(frac[i] - 0.65))
+        roles[f"upper_arm.{side}"] = chain[ua]
+        roles[f"forearm.{side}"] = chain[fa]
+        roles[f"hand.{side}"] = chain[hand_i]
+        if ua > 0:
+            roles[f"clavicle.{side}"] = chain[0]
+    return roles
+
+
+def _subtree(children, j):
+    out, stack = [], [j]
+    while stack:
+        k = stack.pop()
+        out.append(k)
+        stack.extend(children[k])
+    return out
+
+
+def assign_roles(skel):
+    """(role → joint index, convention name) — an explicit map where one fits, else the fallback."""
+    roles, conv = _explicit_roles(skel)
+    if roles is None:
+        return fallback_roles(skel), "hierarchy"
+    return roles, conv
+
+
+# ---------------------------------------------------------------- rotation helpers
+
+def _normalize(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n < 1e-12, 1.0, n)
+
+
+def swing(u, v):
+    """Smallest rotations (…×3×3) taking unit vectors u onto unit vectors v (vectorised)."""
+    u, v = _normalize(u), _normalize(v)
+    w = np.cross(u, v)
+    c = np.sum(u * v, axis=-1)
+    anti = c < -1.0 + 1e-9
+    if np.any(anti):  # 180°: any axis perpendicular to u
+        alt = np.where(np.abs(u[..., :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+        perp = _normalize(np.cross(u, alt))
+        R180 = 2 * perp[..., :, None] * perp[..., None, :] - np.eye(3)
+    K = np.zeros(w.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2] = -w[..., 2], w[..., 1]
+    K[..., 1, 0], K[..., 1, 2] = w[..., 2], -w[..., 0]
+    K[..., 2, 0], K[..., 2, 1] = -w[..., 1], w[..., 0]
+    R = np.eye(3) + K + (K @ K) / np.where(anti, 1.0, 1.0 + c)[..., None, None]
+    if np.any(anti):
+        R = np.where(anti[..., None, None], R180, R)
+    return R
+
+
+def _frame(a, b):
+    e1 = _normalize(a)
+    e2 = _normalize(b - np.dot(b, e1) * e1)
+    return np.stack([e1, e2, np.cross(e1, e2)], axis=1)
+
+
+def align_two(a_from, b_from, a_to, b_to):
+    """Rotation taking a_from onto a_to exactly and b_from as close as possible to b_to."""
+    return _frame(a_to, b_to) @ _frame(a_from, b_from).T
+
+
+def mat_to_quat(R):
+    """Unit quaternions (…×4, w x y z) of rotation matrices (…×3×3), vectorised."""
+    R = np.asarray(R, dtype=np.float64)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    t = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
+    k = np.argmax(t, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(t, k[..., None], -1)[..., 0], 1e-12)) * 2
+    q = np.empty(R.shape[:-2] + (4,))
+    r21, r12, r02, r20, r10, r01 = R[..., 2, 1], R[..., 1, 2], R[..., 0, 2], R[..., 2, 0], R[..., 1, 0], R[..., 0, 1]
+    cand = [
+        np.stack([s / 4, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s], -1),
+        np.stack([(r21 - r12) / s, s / 4, (r01 + r10) / s, (r02 + r20) / s], -1),
+        np.stack([(r02 - r20) / s, (r01 + r10) / s, s / 4, (r12 + r21) / s], -1),
+        np.stack([(r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, s / 4], -1),
+    ]
+    for i in range(4):
+        q = np.where((k == i)[..., None], cand[i], q)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def quat_to_mat(q):
+    q = _normalize(np.asarray(q, dtype=np.float64))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def continuous_quats(q):
+    """Flip signs along axis 0 (frames) so consecutive quaternions lie in the same hemisphere."""
+    q = np.array(q, dtype=np.float64)
+    if len(q) > 1:
+        dots = np.sum(q[1:] * q[:-1], axis=-1)
+        flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
+        q[1:] *= flips[..., None]
+    return q
+
+
+def slerp(q0, q1, t):
+    """Spherical interpolation between unit quaternions (…×4) with weights t (…)."""
+    d = np.sum(q0 * q1, axis=-1)
+    q1 = np.where((d < 0)[..., None], -q1, q1)
+    d = np.abs(d)
+    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    sin = np.sin(theta)
+    near = sin < 1e-6
+    s0 = np.where(near, 1 - t, np.sin((1 - t) * theta) / np.where(near, 1.0, sin))
+    s1 = np.where(near, t, np.sin(t * theta) / np.where(near, 1.0, sin))
+    return _normalize(s0[..., None] * q0 + s1[..., None] * q1)
+
+
+def resample(rotations, translations, src_fps, dst_fps):
+    """Resample per-frame local rotations (F×J×3×3) and translations (F×J×3) from ``src_fps`` to
+    ``dst_fps``: frames at k/dst_fps over the clip's duration, rotations by slerp, positions linearly."""
+    F = rotations.shape[0]
+    if abs(src_fps - dst_fps) < 1e-9 * dst_fps or F == 1:
+        return rotations, translations
+    duration = (F - 1) / src_fps
+    n = int(np.floor(duration * dst_fps + 1e-6)) + 1
+    x = np.arange(n) / dst_fps * src_fps
+    i0 = np.minimum(np.floor(x).astype(int), F - 1)
+    i1 = np.minimum(i0 + 1, F - 1)
+    t = (x - i0)[:, None]
+    q = mat_to_quat(rotations)
+    R = quat_to_mat(slerp(q[i0], q[i1], np.broadcast_to(t, (n, rotations.shape[1]))))
+    T = translations[i0] * (1 - t[..., None]) + translations[i1] * t[..., None]
+    return R, T
+
+
+# ---------------------------------------------------------------- retargeting
+
+@dataclass
+class Retargeted:
+    rotations: np.ndarray          # (F, J, 3, 3) target local rotations (relative to its rest pose)
+    root_translation: np.ndarray   # (F, 3) offset of the target root from its rest position
+    fps: float
+    mapping: dict                  # target joint name → source joint name
+    roles: dict                    # role → (target name, source name)
+    leg_ratio: float
+    source_convention: str
+    target_convention: str
+    warnings: list = field(default_factory=list)
+
+    @property
+    def n_frames(self):
+        return self.rotations.shape[0]
+
+
+def _direction_ends(skel, roles, common, children):
+    """Per role: the point its bone points to at rest (the next common role's joint or its tail)."""
+    ends = {}
+    for r in common:
+        j = roles[r]
+        nxt = next((n for n in _NEXT[r] if n in common), None)
+        if nxt is not None:
+            ends[r] = ("joint", roles[nxt])
+        elif not np.isnan(skel.tails[j]).any() and np.linalg.norm(skel.tails[j] - skel.rest[j]) > 1e-9:
+            ends[r] = ("tail", None)
+        elif children[j]:
+            ends[r] = ("joint", _continuation_child(skel, children, j))
+    return ends
+
+
+def _continuation_child(skel, children, j):
+    p = skel.parents[j]
+    incoming = skel.rest[j] - skel.rest[p] if p >= 0 else np.array([0.0, 1.0, 0.0])
+    return max(children[j], key=lambda c: np.dot(_normalize(skel.rest[c] - skel.rest[j]), _normalize(incoming)))
+
+
+def _leg_length(skel, roles):
+    lengths = []
+    for s in SIDES:
+        a, b, c = roles.get(f"thigh.{s}"), roles.get(f"shin.{s}"), roles.get(f"foot.{s}")
+        if a is not None and c is not None:
+            pts = [skel.rest[a]] + ([skel.rest[b]] if b is not None else []) + [skel.rest[c]]
+            lengths.append(sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    return float(np.mean(lengths)) if lengths else None
+
+
+def retarget(clip, target, fps=None, progress=None):
+    """Retarget ``clip`` (a :class:`bvh.BVHClip`) onto ``target`` (a :class:`Skeleton`), at ``fps``
+    (the clip's own rate when None). Returns :class:`Retargeted`; unmapped bones are named in its
+    warnings, a skeleton that cannot be mapped at all raises :class:`InputError`."""
+    src = Skeleton.from_clip(clip)
+    s_roles, s_conv = assign_roles(src)
+    t_roles, t_conv = assign_roles(target)
+    label = clip.source or "the motion file"
+    common = [r for r in ROLES if r in s_roles and r in t_roles]
+    if "hips" not in common or len(common) < 3:
+        raise InputError(f"{label}: its skeleton could not be matched to a humanoid (bones: "
+                         f"{', '.join(clip.names[:12])}{'…' if len(clip.names) > 12 else ''}).")
+    warnings = []
+    unknown = [n for j, n in enumerate(clip.names) if j not in {s_roles[r] for r in common}]
+    # source joints that are neither mapped nor part of a mapped bone's span only matter if they move
+    missing = [target.names[t_roles[r]] for r in t_roles if r not in common]
+    if unknown:
+        warnings.append(f"{label}: bones not mapped to the character (they ride along with their parent): "
+                        f"{', '.join(unknown)}.")
+    if missing:
+        warnings.append(f"{label}: character bones with no motion in the clip (kept at rest): {', '.join(missing)}.")
+
+    if progress:
+        progress(0.1, "Resampling")
+    dst_fps = clip.fps if fps is None else float(fps)
+    R_loc, T_loc = resample(clip.rotations, clip.translations, clip.fps, dst_fps)
+    Rw, Pw = bvh_mod.forward(clip, R_loc, T_loc)
+    F = R_loc.shape[0]
+
+    s_children, t_children = src.children(), target.children()
+    s_ends = _direction_ends(src, s_roles, common, s_children)
+    t_ends = _direction_ends(target, t_roles, common, t_children)
+
+    def rest_dir(skel, roles, ends, r):
+        j = roles[r]
+        kind, k = ends[r]
+        end = skel.tails[j] if kind == "tail" else skel.rest[k]
+        return end - skel.rest[j]
+
+    def posed_dir(r):
+        j = s_roles[r]
+        kind, k = s_ends[r]
+        if kind == "tail":
+            return np.einsum("fab,b->fa", Rw[:, j], src.tails[j] - src.rest[j])
+        return Pw[:, k] - Pw[:, j]
+
+    # rest corrections (target rest → source rest), per common role
+    C = {}
+    for r in common:
+        if r not in s_ends or r not in t_ends:
+            continue
+        a_t, a_s = rest_dir(target, t_roles, t_ends, r), rest_dir(src, s_roles, s_ends, r)
+        pair = {"hips": ("thigh", "shin"), "chest": ("upper_arm", "clavicle")}.get(r)
+        second = None
+        if pair:
+            for limb in pair:
+                lr = (f"{limb}.L", f"{limb}.R")
+                if all(x in common for x in lr):
+                    second = tuple(sk.rest[rl[lr[0]]] - sk.rest[rl[lr[1]]]
+                                   for sk, rl in ((target, t_roles), (src, s_roles)))
+                    break
+        if second is not None:
+            C[r] = align_two(a_t, second[0], a_s, second[1])
+        else:
+            C[r] = swing(a_t, a_s)
+
+    t_role_of = {t_roles[r]: r for r in common}
+    J = len(target.names)
+    D = np.empty((F, J, 3, 3))
+    corr = [None] * J
+    for j in range(J):
+        p = target.parents[j]
+        r = t_role_of.get(j)
+        inherited = corr[p] if p >= 0 else np.eye(3)
+        if r is None:
+            D[:, j] = D[:, p] if p >= 0 else np.eye(3)
+            corr[j] = inherited
+            continue
+        corr[j] = C.get(r, inherited)
+        Dj = Rw[:, s_roles[r]] @ corr[j]
+        if r in C:
+            u = np.einsum("fab,b->fa", Dj, rest_dir(target, t_roles, t_ends, r))
+            Dj = swing(u, posed_dir(r)) @ Dj
+        D[:, j] = Dj
+    R_out = np.empty_like(D)
+    R_out[:, 0] = D[:, 0]
+    par = target.parents[1:]
+    R_out[:, 1:] = np.swapaxes(D[:, par], -1, -2) @ D[:, 1:]
+
+    if progress:
+        progress(0.8, "Root motion")
+    ls, lt = _leg_length(src, s_roles), _leg_length(target, t_roles)
+    if ls and lt:
+        ratio = lt / ls
+    else:
+        hs = np.nanmax(src.rest[:, 1]) - np.nanmin(src.rest[:, 1])
+        ht = np.nanmax(target.rest[:, 1]) - np.nanmin(target.rest[:, 1])
+        ratio = ht / max(hs, 1e-9)
+        warnings.append(f"{label}: legs not found on both skeletons; root motion scaled by overall height.")
+    hips_s = Pw[:, s_roles["hips"]]
+    hips_t = target.rest[t_roles["hips"]]
+    disp = ratio * (hips_s - hips_s[0])
+    feet = [r for r in common if r.startswith(("foot.", "toe."))]
+    if feet:
+        floor_s = Pw[:, [s_roles[r] for r in feet], 1].min()
+        floor_t = target.rest[[t_roles[r] for r in feet], 1].min()
+        disp[:, 1] += floor_t + ratio * (hips_s[0, 1] - floor_s) - hips_t[1]
+    # the root joint carries the hips' displacement (they move together when the root is unmapped)
+    root_world = hips_t + disp
+    if t_roles["hips"] != 0:
+        root_translation = root_world - hips_t
+    else:
+        root_translation = root_world - target.rest[0]
+    mapping = {target.names[t_roles[r]]: clip.names[s_roles[r]] for r in common}
+    roles = {r: (target.names[t_roles[r]], clip.names[s_roles[r]]) for r in common}
+    if progress:
+        progress(1.0, "Retargeted")
+    return Retargeted(R_out, root_translation, dst_fps, mapping, roles, float(ratio), s_conv, t_conv, warnings)
