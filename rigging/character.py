@@ -109,3 +109,35 @@ class Character:
         if not isinstance(self.metadata, dict):
             fail("metadata must be a dict")
         return self
+
+
+def default_tails(rest_joints, parents, up=(0.0, 1.0, 0.0), min_length=0.01):
+    """Bone tails (J×3): towards the child that best continues the incoming direction (parent→joint; the
+    body's up for the root), so spines run up the spine and not into a collar or a hip; leaves continue
+    their parent's direction at half its length (at least ``min_length``)."""
+    joints = np.asarray(rest_joints, dtype=np.float64)
+    parents = np.asarray(parents)
+    J = len(joints)
+    tails = np.empty_like(joints)
+    children = [[] for _ in range(J)]
+    for j in range(1, J):
+        children[parents[j]].append(j)
+    for j in range(J):
+        incoming = joints[j] - joints[parents[j]] if parents[j] >= 0 else np.asarray(up, dtype=np.float64)
+        n_in = np.linalg.norm(incoming)
+        direction = incoming / n_in if n_in > 1e-9 else np.asarray(up, dtype=np.float64)
+        best, best_cos = None, -np.inf
+        for c in children[j]:
+            d = joints[c] - joints[j]
+            n = np.linalg.norm(d)
+            if n < min_length * 0.5:
+                continue
+            cos = float(np.dot(d / n, direction))
+            if cos > best_cos:
+                best, best_cos = c, cos
+        if best is not None:
+            tails[j] = joints[best]
+        else:
+            length = max(0.5 * n_in, min_length) if parents[j] >= 0 else 0.1
+            tails[j] = joints[j] + direction * length
+    return tails

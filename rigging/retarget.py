@@ -83,7 +83,7 @@ BONE_MAPS = {
     "anny": _sided({
         "hips": "root", "spine": "spine05", "spine1": "spine03", "chest": "spine01", "neck": "neck01",
         "head": "head", "thigh": "upperleg01.{S}", "shin": "lowerleg01.{S}", "foot": "foot.{S}",
-        "toe": "toe1-1.{S}", "clavicle": "clavicle.{S}", "upper_arm": "upperarm01.{S}",
+        "toe": "toe3-1.{S}", "clavicle": "clavicle.{S}", "upper_arm": "upperarm01.{S}",
         "forearm": "lowerarm01.{S}", "hand": "wrist.{S}",
     }),
     # MPFB2 "game_engine" rig (Unreal-style names)
@@ -234,8 +234,10 @@ def fallback_roles(skel):
     else:
         upper = spine[len(spine) // 2:]
     if upper:
+        # a head carrying a face rig branches into many bones; otherwise it is the last joint with a real bone
+        branching = [j for j in upper[1:] if len(children[j]) >= 3]
         heads = [j for j in upper if _outgoing_length(skel, children, j) >= 0.04 * H]
-        head = heads[-1] if heads else upper[-1]
+        head = branching[0] if branching else heads[-1] if heads else upper[-1]
         roles["head"] = head
         if upper[0] != head:
             roles["neck"] = upper[0]
@@ -278,7 +280,10 @@ def fallback_roles(skel):
         knees = range(thigh_i + 1, foot_i)
         if knees:
             roles[f"shin.{side}"] = chain[min(knees, key=lambda i: abs(P[chain[i], 1] - mid))]
-        if foot_i + 1 < len(chain):
+        toes = children[chain[foot_i]]
+        if len(toes) >= 3:  # one bone per toe: the middle one stands for the toes
+            roles[f"toe.{side}"] = sorted(toes, key=lambda j: np.dot(P[j], left_axis))[len(toes) // 2]
+        elif foot_i + 1 < len(chain):
             roles[f"toe.{side}"] = chain[foot_i + 1]
 
     for s, c, sub in arms:
@@ -288,13 +293,30 @@ def fallback_roles(skel):
         if hand_i is None:
             long = [i for i, j in enumerate(chain) if _outgoing_length(skel, children, j) > 0.02 * H]
             hand_i = long[-1] if long else len(chain) - 1
+
+            def seg(i):
+                return np.linalg.norm(P[chain[i]] - P[chain[i - 1]])
+            # a short last bone after the forearm is the hand's own (SMPL's wrist → hand): the wrist is the hand
+            if hand_i >= 3 and seg(hand_i) < 0.5 * seg(hand_i - 1):
+                hand_i -= 1
         if hand_i < 2:
             continue
-        pts = np.vstack([P[s], P[chain]])
-        dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])[1:]
-        frac = dist / max(dist[hand_i], 1e-9)
-        ua = min(range(hand_i - 1), key=lambda i: abs(frac[i] - 0.3))
-        fa = min(range(ua + 1, hand_i), key=lambda i: abs(frac[i] - 0.65))
+        dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P[chain], axis=0), axis=1))])
+        # upper arm and forearm are about equally long and make most of the chain (the clavicle is the
+        # rest): choose the shoulder and elbow joints that make them so (near-ties, e.g. a twist bone next
+        # to the shoulder, go to the joint nearer the elbow)
+        best = None
+        for u in range(hand_i - 1):
+            for e in range(u + 1, hand_i):
+                a, b = dist[e] - dist[u], dist[hand_i] - dist[e]
+                if a < 1e-9 or b < 1e-9 or a + b < 0.6 * dist[hand_i]:  # the arm is most of the chain
+                    continue
+                cost = abs(a - b) / (a + b) - 0.05 * u / hand_i
+                if best is None or cost < best[0]:
+                    best = (cost, u, e)
+        if best is None:
+            continue
+        _, ua, fa = best
         roles[f"upper_arm.{side}"] = chain[ua]
         roles[f"forearm.{side}"] = chain[fa]
         roles[f"hand.{side}"] = chain[hand_i]
@@ -411,6 +433,14 @@ def slerp(q0, q1, t):
     return _normalize(s0[..., None] * q0 + s1[..., None] * q1)
 
 
+def source_fps(frame_time):
+    """Frames per second of a BVH frame time, snapped to a whole rate when the file rounded it
+    (``0.0083333`` → 120)."""
+    fps = 1.0 / frame_time
+    whole = round(fps)
+    return float(whole) if whole > 0 and abs(fps - whole) < 1e-4 * fps else fps
+
+
 def resample(rotations, translations, src_fps, dst_fps):
     """Resample per-frame local rotations (F×J×3×3) and translations (F×J×3) from ``src_fps`` to
     ``dst_fps``: frames at k/dst_fps over the clip's duration, rotations by slerp, positions linearly."""
@@ -418,7 +448,7 @@ def resample(rotations, translations, src_fps, dst_fps):
     if abs(src_fps - dst_fps) < 1e-9 * dst_fps or F == 1:
         return rotations, translations
     duration = (F - 1) / src_fps
-    n = int(np.floor(duration * dst_fps + 1e-6)) + 1
+    n = int(np.floor(duration * dst_fps + 1e-3)) + 1
     x = np.arange(n) / dst_fps * src_fps
     i0 = np.minimum(np.floor(x).astype(int), F - 1)
     i1 = np.minimum(i0 + 1, F - 1)
@@ -448,19 +478,40 @@ class Retargeted:
         return self.rotations.shape[0]
 
 
-def _direction_ends(skel, roles, common, children):
-    """Per role: the point its bone points to at rest (the next common role's joint or its tail)."""
-    ends = {}
+def _direction_ends(skels, roles_pair, common):
+    """Per role, for both skeletons: where its bone points at rest — the joint of the next common role
+    along the chain that is not on top of it in either skeleton (zero-length roots), else its tail,
+    else the child that continues it. Returns two dicts role → ("joint" | "rest-only", index) | ("tail", None)."""
+    eps = []
+    for sk in skels:
+        lo, hi = _subtree_extents(sk)
+        eps.append(1e-3 * max(hi[0] - lo[0], 1e-9))
+    kids = [sk.children() for sk in skels]
+    out = ({}, {})
     for r in common:
-        j = roles[r]
-        nxt = next((n for n in _NEXT[r] if n in common), None)
+        js = [rl[r] for rl in roles_pair]
+
+        def ok(k, point):
+            return np.linalg.norm(point - skels[k].rest[js[k]]) > eps[k]
+        first = next((n for n in _NEXT[r] if n in common), None)
+        nxt = next((n for n in _NEXT[r] if n in common
+                    and all(ok(k, skels[k].rest[roles_pair[k][n]]) for k in (0, 1))), None)
         if nxt is not None:
-            ends[r] = ("joint", roles[nxt])
-        elif not np.isnan(skel.tails[j]).any() and np.linalg.norm(skel.tails[j] - skel.rest[j]) > 1e-9:
-            ends[r] = ("tail", None)
-        elif children[j]:
-            ends[r] = ("joint", _continuation_child(skel, children, j))
-    return ends
+            # a bone that reaches past another common role (its own is zero-length) only sets the rest
+            # correction: that role's motion moves the end, so it is not swung onto it per frame
+            kind = "joint" if nxt == first else "rest-only"
+            for k in (0, 1):
+                out[k][r] = (kind, roles_pair[k][nxt])
+            continue
+        for k in (0, 1):
+            sk, j = skels[k], js[k]
+            if not np.isnan(sk.tails[j]).any() and ok(k, sk.tails[j]):
+                out[k][r] = ("tail", None)
+            elif kids[k][j]:
+                c = _continuation_child(sk, kids[k], j)
+                if ok(k, sk.rest[c]):
+                    out[k][r] = ("joint", c)
+    return out
 
 
 def _continuation_child(skel, children, j):
@@ -496,21 +547,20 @@ def retarget(clip, target, fps=None, progress=None):
     # source joints that are neither mapped nor part of a mapped bone's span only matter if they move
     missing = [target.names[t_roles[r]] for r in t_roles if r not in common]
     if unknown:
-        warnings.append(f"{label}: bones not mapped to the character (they ride along with their parent): "
+        warnings.append(f"{label}: bones with no counterpart on the character (their motion is not transferred): "
                         f"{', '.join(unknown)}.")
     if missing:
         warnings.append(f"{label}: character bones with no motion in the clip (kept at rest): {', '.join(missing)}.")
 
     if progress:
         progress(0.1, "Resampling")
-    dst_fps = clip.fps if fps is None else float(fps)
-    R_loc, T_loc = resample(clip.rotations, clip.translations, clip.fps, dst_fps)
+    src_fps = source_fps(clip.frame_time)
+    dst_fps = src_fps if fps is None else float(fps)
+    R_loc, T_loc = resample(clip.rotations, clip.translations, src_fps, dst_fps)
     Rw, Pw = bvh_mod.forward(clip, R_loc, T_loc)
     F = R_loc.shape[0]
 
-    s_children, t_children = src.children(), target.children()
-    s_ends = _direction_ends(src, s_roles, common, s_children)
-    t_ends = _direction_ends(target, t_roles, common, t_children)
+    s_ends, t_ends = _direction_ends((src, target), (s_roles, t_roles), common)
 
     def rest_dir(skel, roles, ends, r):
         j = roles[r]
@@ -559,7 +609,7 @@ def retarget(clip, target, fps=None, progress=None):
             continue
         corr[j] = C.get(r, inherited)
         Dj = Rw[:, s_roles[r]] @ corr[j]
-        if r in C:
+        if r in C and t_ends[r][0] != "rest-only":
             u = np.einsum("fab,b->fa", Dj, rest_dir(target, t_roles, t_ends, r))
             Dj = swing(u, posed_dir(r)) @ Dj
         D[:, j] = Dj

@@ -55,12 +55,26 @@ class ConvBlock(nn.Module):
         return torch.cat((a, b, c), 1) + skip
 
 
+def bicubic_matrix(n):
+    """(2n, n) matrix U with U @ x equal to PyTorch's ×2 bicubic upsampling (align_corners=True) along one
+    axis; the 2-D upsampling is separable, U @ X @ Uᵀ. Taken from interpolate itself on a basis."""
+    if n not in _BICUBIC:
+        basis = torch.eye(n, dtype=torch.float64).reshape(n, 1, n, 1)
+        up = F.interpolate(basis, scale_factor=(2, 1), mode="bicubic", align_corners=True)  # (n, 1, 2n, 1)
+        _BICUBIC[n] = up[:, 0, :, 0].t().contiguous().float()
+    return _BICUBIC[n]
+
+
+_BICUBIC = {}  # filled before tracing so the matrices enter the graph as constants
+
+
 class HourGlass(nn.Module):
     """Recursive hourglass of ``depth`` levels; modules named b1_L, b2_L, b2_plus_1, b3_L."""
 
     def __init__(self, depth, features):
         super().__init__()
         self.depth = depth
+        self.matmul_upsample = False  # set by the ONNX wrapper: same numbers, far faster in onnxruntime
         for level in range(depth, 0, -1):
             self.add_module(f"b1_{level}", ConvBlock(features, features))
             self.add_module(f"b2_{level}", ConvBlock(features, features))
@@ -73,7 +87,12 @@ class HourGlass(nn.Module):
         low = self._modules[f"b2_{level}"](F.avg_pool2d(x, 2, stride=2))
         low = self._level(level - 1, low) if level > 1 else self._modules["b2_plus_1"](low)
         low = self._modules[f"b3_{level}"](low)
-        return up1 + F.interpolate(low, scale_factor=2, mode="bicubic", align_corners=True)
+        if self.matmul_upsample:
+            u = bicubic_matrix(int(low.shape[-1])).to(low.dtype)
+            up2 = torch.matmul(torch.matmul(u, low), u.t())
+        else:
+            up2 = F.interpolate(low, scale_factor=2, mode="bicubic", align_corners=True)
+        return up1 + up2
 
     def forward(self, x):
         return self._level(self.depth, x)
@@ -229,12 +248,26 @@ class ResBlkPIFuNet(nn.Module):
 # --- ONNX wrappers: fixed calibration baked in, points in PIFu's normalised space -----------------
 
 class GeometryFilterGraph(nn.Module):
+    """Image → last stack's features; the hourglass upsampling is traced as two MatMuls (onnxruntime's
+    cubic Resize is several times slower than the whole rest of the filter)."""
+
     def __init__(self, net):
         super().__init__()
         self.net = net
+        for n in (8, 16, 32, 64, 128, 256):
+            bicubic_matrix(n)
+
+    def _set(self, flag):
+        for m in self.net.modules():
+            if isinstance(m, HourGlass):
+                m.matmul_upsample = flag
 
     def forward(self, image):
-        return self.net.filter(image)
+        self._set(True)
+        try:
+            return self.net.filter(image)
+        finally:
+            self._set(False)
 
 
 class GeometryQueryGraph(nn.Module):

@@ -1,0 +1,190 @@
+"""Headless batch: build characters from one photo or a folder of photos.
+
+    blender -b --factory-startup --python <extension folder>/batch.py -- \
+        --input PHOTO_OR_FOLDER --output DIR [--format blend,glb,fbx] [--mocap FILE.bvh ...]
+        [--path auto|builtin|learned] [--texture 2048] [--faces 40000] [--rest-pose A|T]
+        [--models-dir DIR] [--smpl FILE] [--threads N] [--photo-pose] [--no-preview]
+
+For each photo, ``DIR/<photo stem>/`` receives the requested files, ``preview.png`` (the photo beside the
+character seen from the front and from behind) and ``report.json``. One line per photo on stdout, a
+summary at the end. Exit code: 0 when every photo succeeded, 1 when some failed, 2 for bad arguments.
+The files of a photo are written into a hidden folder first and moved into place only when all of them
+exist, so a failed photo leaves nothing behind. ``tools/charphoto`` runs this with the dev environment.
+"""
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+
+EXT_ID = "character_from_photo"
+FORMATS = ("blend", "glb", "fbx")
+
+
+class _ArgumentError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise _ArgumentError(message)
+
+
+def parse_args(argv):
+    argv = argv[argv.index("--") + 1:] if "--" in argv else []
+    ap = _Parser(prog="batch.py", description="Build rigged, textured characters from photos.")
+    ap.add_argument("--input", required=True, help="a photo, or a folder of photos")
+    ap.add_argument("--output", required=True, help="folder that receives one sub-folder per photo")
+    ap.add_argument("--format", default="blend,glb", help="comma-separated: blend, glb, fbx")
+    ap.add_argument("--mocap", nargs="*", default=[], help="BVH files applied as NLA strips")
+    ap.add_argument("--path", default="auto", choices=("auto", "builtin", "learned"))
+    ap.add_argument("--texture", type=int, default=2048, choices=(1024, 2048, 4096))
+    ap.add_argument("--faces", type=int, default=40000, help="target face count of the mesh")
+    ap.add_argument("--rest-pose", default="A", choices=("A", "T"))
+    ap.add_argument("--models-dir", default="", help="folder of learned ONNX models")
+    ap.add_argument("--smpl", default="", help="your SMPL model file (learned path)")
+    ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--photo-pose", action="store_true", help="leave the character in the photo's pose")
+    ap.add_argument("--no-preview", action="store_true")
+    ap.add_argument("--debug", action="store_true", help="print tracebacks of internal errors")
+    args = ap.parse_args(argv)
+    formats = [f.strip().lower() for f in args.format.split(",") if f.strip()]
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise _ArgumentError(f"--format {args.format!r}: choose from {', '.join(FORMATS)}")
+    args.formats = formats
+    for bvh in args.mocap:
+        if not os.path.isfile(bvh):
+            raise _ArgumentError(f"--mocap {bvh}: file not found")
+    return args
+
+
+def collect_photos(path, extensions):
+    if os.path.isfile(path):
+        return [path]
+    if os.path.isdir(path):
+        names = sorted(os.listdir(path))
+        return [os.path.join(path, n) for n in names
+                if os.path.splitext(n)[1].lower() in extensions and not os.path.splitext(n)[0].endswith("_mask")
+                and not n.startswith(".")]
+    raise _ArgumentError(f"--input {path}: no such file or folder")
+
+
+def check_output_dir(path):
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".write-test-", delete=True)
+        probe.close()
+    except OSError as err:
+        raise _ArgumentError(f"--output {path}: cannot write there ({err.strerror or err})") from None
+
+
+def enable_extension():
+    """Enable this extension in the running Blender and return its package module.
+
+    Installed: the folder above this file is one of Blender's extension repositories. Development tree:
+    a temporary local repository whose only entry links to this folder, so the package is imported as
+    ``bl_ext.<repo>.character_from_photo`` either way.
+    """
+    import bpy
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    parent = os.path.dirname(here)
+    repos = bpy.context.preferences.extensions.repos
+    module = None
+    if os.path.basename(here) == EXT_ID:
+        for repo in repos:
+            if repo.enabled and os.path.normpath(repo.directory) == os.path.normpath(parent):
+                module = f"bl_ext.{repo.module}.{EXT_ID}"
+    if module is None:
+        dev_repo = tempfile.mkdtemp(prefix="charphoto-repo-")
+        os.symlink(here, os.path.join(dev_repo, EXT_ID), target_is_directory=True)
+        repos.new(name="charphoto_batch", module="charphoto_batch", custom_directory=dev_repo, source="USER")
+        module = f"bl_ext.charphoto_batch.{EXT_ID}"
+    if module not in bpy.context.preferences.addons:
+        bpy.ops.preferences.addon_enable(module=module)
+    return sys.modules[module]
+
+
+def process_photo(pkg, photo, args, out_root):
+    """Build one character; returns its report. Raises CharPhotoError for bad input."""
+    import importlib
+
+    pipeline = importlib.import_module(pkg.__name__ + ".pipeline")
+    scene_job = importlib.import_module(pkg.__name__ + ".scene.job")
+
+    options = pipeline.Options(texture_size=args.texture, target_faces=args.faces, rest_pose=args.rest_pose,
+                               path=args.path, models_dir=args.models_dir, smpl_file=args.smpl,
+                               threads=args.threads)
+    stem = os.path.splitext(os.path.basename(photo))[0]
+    final = os.path.join(out_root, stem)
+    partial = tempfile.mkdtemp(prefix=f".{stem}.partial-", dir=out_root)
+    try:
+        result = pipeline.run(photo, options)
+        report = result.report
+        t0 = time.perf_counter()
+        files, warnings = scene_job.build_and_export(result.character, partial, args.formats, mocap=args.mocap,
+                                                     photo_pose=args.photo_pose, preview_picture=not args.no_preview)
+        report["seconds"]["Building and exporting"] = round(time.perf_counter() - t0, 3)
+        report["total_seconds"] = round(sum(report["seconds"].values()), 3)
+        report["warnings"] += warnings
+        report["files"] = sorted(files + ["report.json"])
+        with open(os.path.join(partial, "report.json"), "w", encoding="utf-8") as f:
+            json.dump(report, f, indent=2)
+        if os.path.exists(final):
+            shutil.rmtree(final)
+        os.replace(partial, final)
+        return report
+    finally:
+        if os.path.isdir(partial):
+            shutil.rmtree(partial, ignore_errors=True)
+
+
+def main(argv=None):
+    argv = sys.argv if argv is None else argv
+    try:
+        args = parse_args(argv)
+        photos_ext = (".png", ".jpg", ".jpeg", ".webp", ".tif", ".tiff")
+        photos = collect_photos(args.input, photos_ext)
+        if not photos:
+            raise _ArgumentError(f"--input {args.input}: no photos (png, jpg, webp, tif) in that folder")
+        check_output_dir(args.output)
+    except _ArgumentError as err:
+        print(f"charphoto: error: {err}", flush=True)
+        return 2
+
+    pkg = enable_extension()
+    errors = __import__(pkg.__name__ + ".errors", fromlist=["CharPhotoError"])
+    done, failed = 0, 0
+    t_all = time.perf_counter()
+    for photo in photos:
+        name = os.path.basename(photo)
+        t0 = time.perf_counter()
+        try:
+            report = process_photo(pkg, photo, args, args.output)
+        except errors.CharPhotoError as err:
+            failed += 1
+            print(f"FAILED {name} ({time.perf_counter() - t0:.1f} s): {err}", flush=True)
+            continue
+        except Exception as err:  # a bug in this extension, not the user's input
+            failed += 1
+            print(f"FAILED {name} ({time.perf_counter() - t0:.1f} s): internal error "
+                  f"({type(err).__name__}: {err}); please report it", flush=True)
+            if args.debug:
+                traceback.print_exc()
+            continue
+        done += 1
+        extra = f", {len(report['warnings'])} warning(s): " + "; ".join(report["warnings"]) if report["warnings"] else ""
+        print(f"ok {name} ({report['total_seconds']:.1f} s): {report['vertices']} vertices, {report['bones']} bones"
+              f" -> {os.path.join(args.output, os.path.splitext(name)[0])}{extra}", flush=True)
+    print(f"charphoto: {done} of {len(photos)} photo(s) done, {failed} failed in {time.perf_counter() - t_all:.1f} s",
+          flush=True)
+    return 0 if failed == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""The built-in reconstruction path (what every fresh install runs): photo + person stage → Anny fit → clothed
+surface shaped to the silhouette → colours from the photo → (optionally) a rigged ``Character``.
+
+Entry points::
+
+    rec = reconstruct_builtin(photo, person, options=None, progress=None)
+    char = character_from_builtin(photo, person, options=None, progress=None, rec=None)
+
+``photo``: an ``inference.photo.Photo`` (or a path); ``person``: ``inference.person.detect_person``'s result for it.
+``rec`` is a :class:`BuiltinReconstruction`:
+
+- ``verts`` (V×3) / ``faces`` (F×3): the clothed mesh in the photo pose, in the *camera frame* (metres, body-model
+  axes: Y up, the camera at the origin looking down -Z; see ``builtin_fit``). It is exactly aligned with
+  ``model.forward(fit.shape, fit.rotmats, fit.translation)`` — the frame the shared weight transfer and
+  ``rigging.unpose.unpose`` expect. Same topology as Anny's body mesh (a clean closed manifold).
+- ``vertex_colors`` (V×3 sRGB in [0, 1]) and ``sampler(positions, normals, face_index) -> (N, 3)``: the texel
+  sampler ``texturing.bake.bake_sampler`` takes, for positions in the same frame as ``verts`` (bake on the posed
+  mesh; it ignores ``face_index``, so a decimated copy of the posed mesh works too).
+- ``fit`` (``builtin_fit.BodyFit``: shape, rotmats, translation, camera, body verts, joints), ``camera`` (dict:
+  ``focal_px``, ``cx``, ``cy``, ``width``, ``height``; projection in ``builtin_fit.project``), ``model``.
+- ``numbers``: ``reproj_px``, ``reproj_pct`` (mean 2D landmark error, % of the person's height), ``silhouette_iou``
+  (the clothed surface vs the person mask, photo camera), ``body_iou`` (the fitted body alone), ``visibility``
+  (mean, n_visible, low: landmark names under 0.5), ``seen_fraction`` etc., timings, and ``warnings`` (list of
+  sentences for the user when the fit looks poor).
+
+Options (dict, all optional): ``focal_px`` (default: 0.9 × the photo's long side), ``shape_surface`` (True),
+``texture`` (True), ``rest_pose`` ("A" or "T", for ``character_from_builtin``), ``surface`` / ``fit`` (dicts passed
+to ``builtin_surface.shape_surface`` / ``builtin_fit.fit_body``).
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import CancelledError
+from . import builtin_fit, builtin_surface, builtin_texture
+
+WARN_REPROJ_PCT = 3.0
+WARN_IOU = 0.85
+WARN_VISIBLE = 20
+
+
+@dataclass
+class BuiltinReconstruction:
+    verts: np.ndarray
+    faces: np.ndarray
+    vertex_colors: np.ndarray
+    sampler: object
+    fit: object
+    camera: dict
+    model: object
+    numbers: dict = field(default_factory=dict)
+    texture: object = None
+
+
+def _stage(progress, lo, hi):
+    if progress is None:
+        return None
+    return lambda f, s: progress(lo + (hi - lo) * float(f), s)
+
+
+def _photo_rgb(photo):
+    from .photo import Photo, load_photo
+
+    if not isinstance(photo, Photo):
+        photo = load_photo(photo)
+    return photo
+
+
+def reconstruct_builtin(photo, person, options=None, progress=None):
+    """Fit, shape and colour the built-in character for ``photo`` (see the module docstring)."""
+    from ..rigging.anny import load_anny
+
+    options = dict(options or {})
+    t0 = time.perf_counter()
+    photo = _photo_rgb(photo)
+    model = options.get("model") or load_anny()
+    fit_opts = dict(options.get("fit") or {})
+    if options.get("focal_px"):
+        fit_opts["focal_px"] = options["focal_px"]
+    fit = builtin_fit.fit_body(person, model, fit_opts, progress=_stage(progress, 0.0, 0.45))
+    t_fit = time.perf_counter()
+    mask = np.asarray(person.mask, dtype=bool)
+    if options.get("shape_surface", True):
+        surf = builtin_surface.shape_surface(fit.verts, fit.faces, mask, fit.camera, options.get("surface"),
+                                             progress=_stage(progress, 0.45, 0.8))
+        verts, surf_numbers = surf.verts, surf.numbers
+    else:
+        verts, surf_numbers = fit.verts.copy(), {}
+    t_surf = time.perf_counter()
+    faces = np.asarray(fit.faces)
+    tex = None
+    colours = np.full((len(verts), 3), 0.5)
+    sampler = None
+    if options.get("texture", True):
+        R0 = fit.rotmats[0]
+        tex = builtin_texture.texture_surface(verts, faces, photo.rgb, mask, fit.camera, body_axes=R0,
+                                              pelvis=fit.joints[0], progress=_stage(progress, 0.8, 1.0))
+        colours, sampler = tex.vertex_colors, tex.sampler
+    t_tex = time.perf_counter()
+    sil = builtin_fit.silhouette(verts, faces, fit.camera, scale=min(1.0, 1024 / max(mask.shape)))
+    m_small = builtin_fit.downscale_mask(mask, *sil.shape)
+    numbers = dict(fit.numbers)
+    numbers["body_iou"] = numbers.pop("silhouette_iou")
+    numbers["silhouette_iou"] = builtin_fit.iou(sil, m_small)
+    numbers.update({k: v for k, v in surf_numbers.items() if k.endswith("_m")})
+    if tex is not None:
+        numbers.update(tex.numbers)
+    numbers.update(fit_seconds=t_fit - t0, surface_seconds=t_surf - t_fit, texture_seconds=t_tex - t_surf,
+                   total_seconds=time.perf_counter() - t0)
+    warnings = []
+    if numbers["reproj_pct"] > WARN_REPROJ_PCT:
+        warnings.append(f"The body fits the photo's landmarks loosely (mean error {numbers['reproj_pct']:.1f}% of "
+                        "the person's height): check the pose of the result.")
+    if numbers["silhouette_iou"] < WARN_IOU:
+        warnings.append(f"The character covers the person's outline poorly (IoU {numbers['silhouette_iou']:.2f}).")
+    if numbers["visibility"]["n_visible"] < WARN_VISIBLE:
+        warnings.append(f"Only {numbers['visibility']['n_visible']} of 33 body landmarks are clearly visible: "
+                        "a full-body photo with the limbs in view works best.")
+    numbers["warnings"] = warnings
+    return BuiltinReconstruction(verts=verts, faces=faces, vertex_colors=colours, sampler=sampler, fit=fit,
+                                 camera=fit.camera, model=model, numbers=numbers, texture=tex)
+
+
+def character_from_builtin(photo, person, options=None, progress=None, rec=None):
+    """A rigged, un-posed ``rigging.character.Character`` from the built-in reconstruction (vertex colours;
+    UVs and texture are the shared texturing stage's job: bake ``rec.sampler`` on ``rec.verts``)."""
+    from ..rigging.character import Character
+    from ..rigging.unpose import unpose
+
+    options = dict(options or {})
+    if rec is None:
+        rec = reconstruct_builtin(photo, person, options, progress=_stage(progress, 0.0, 0.7))
+    fit, model = rec.fit, rec.model
+    rig = unpose(model, fit.shape, fit.rotmats, fit.translation, rec.verts, rec.faces,
+                 rest_pose=options.get("rest_pose", "A"), progress=_stage(progress, 0.7, 1.0))
+    name = options.get("name") or "Character"
+    meta = {"path": "builtin", "body_model": "anny", "shape": {n: float(v) for n, v in
+                                                                 zip(model.phenotype_names, fit.shape)},
+            "fit_numbers": {k: v for k, v in rec.numbers.items() if isinstance(v, (int, float, str))}}
+    char = Character(name=name, rest_verts=rig.rest_verts, faces=np.asarray(rec.faces, dtype=np.int32),
+                     joint_names=list(model.joint_names), parents=np.asarray(model.parents),
+                     rest_joints=rig.rest_joints, skin_indices=rig.skin.indices.astype(np.int32),
+                     skin_weights=rig.skin.weights.astype(np.float32),
+                     vertex_colors=np.asarray(rec.vertex_colors, dtype=np.float32),
+                     photo_pose=rig.photo_pose, photo_translation=rig.photo_translation,
+                     camera={k: v for k, v in rec.camera.items()}, metadata=meta)
+    return char

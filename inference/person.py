@@ -1,0 +1,444 @@
+"""The person stage: find the person in a photo of any size and aspect, run BlazePose on a crop around
+them, and map the 33 landmarks and the segmentation back to photo pixels.
+
+How the person is found (there is no separate detector: tf2onnx cannot convert mediapipe's
+pose_detection model, see tools/build_blazepose.py):
+
+1. The photo is box-downscaled by an integer factor to at most ``WORK_SIDE`` pixels on its long side
+   (a strided view averaged in place: an 8000×6000 photo never gets a second full-size copy).
+2. Search: BlazePose runs on the whole frame letterboxed into a square; when its pose flag says no
+   person, on overlapping square windows of decreasing size (the model expects the person to fill most
+   of its crop, so a small person needs a small window).
+3. Each hit is refined like mediapipe's tracking: the region of interest (rotation-free square) comes
+   from the previous estimate's auxiliary points 33/34 (hip centre and full-body scale point),
+   ``side = 2.5 × |p34 − p33|``, and the model runs again on it (``REFINE_STEPS`` times).
+4. Several people: after each person is found, their box in the working image is painted over with
+   the image's mean colour and the same window is searched again; once someone is found, windows
+   sized like them (1.2× and 0.85× their height, where the painted boxes leave room) look for others.
+   People under a third of the largest one's height are not counted. The largest person is used and
+   a warning says how many were seen.
+   A hit counts only when it is confirmed in its own ROI and its landmarks span ≥ 35 % of that ROI
+   (the pose flag alone fires on textures: a spoon's reflection, in one photo).
+5. The chosen person's final pass samples the full-resolution photo (box prefilter + bilinear), so
+   landmarks and mask are as sharp as the photo allows. Landmarks are in photo pixels with pixel j
+   spanning [j, j+1). The mask is the model's segmentation (logit > 0) upsampled separably into the
+   photo, row band by row band; a photo alpha or ``<name>_mask.png`` replaces it.
+"""
+
+import os
+
+import numpy as np
+
+from ..errors import InputError, NoPersonError
+from . import blazepose as bp
+from .photo import Photo, load_photo
+
+WORK_SIDE = 1024  # long side of the working copy used for the search
+POSE_THRESHOLD = 0.5  # pose flag above which a crop holds a person
+MIN_PERSON_PX = 128  # shorter people cannot give usable landmarks
+ROI_SCALE = 2.5  # side of the ROI / distance hip centre → scale point (mediapipe: 2 × 1.25)
+REFINE_STEPS = 2
+MIN_FILL = 0.35  # landmarks of a confirmed person span at least this fraction of their ROI
+MAX_PEOPLE = 6
+MAX_PASSES = 40  # bounds the search on photos without anyone in them
+MASK_BAND_ROWS = 512  # rows of the full-resolution mask computed at once
+
+
+class PersonResult:
+    """What the person stage found (photo pixel coordinates, metres for the world landmarks)."""
+
+    def __init__(self, **kw):
+        self.landmarks2d = kw["landmarks2d"]  # (33, 2) x, y photo pixels
+        self.landmarks_z = kw["landmarks_z"]  # (33,) relative depth, photo-pixel scale
+        self.visibility = kw["visibility"]  # (33,) probability
+        self.presence = kw["presence"]  # (33,) probability
+        self.world = kw["world"]  # (33, 3) metres, origin between the hips, y down
+        self.mask = kw["mask"]  # (H, W) bool
+        self.mask_source = kw["mask_source"]  # "alpha", "file" or "blazepose"
+        self.bbox = kw["bbox"]  # (x0, y0, x1, y1) of the mask, photo pixels, x1/y1 exclusive
+        self.height_px = kw["height_px"]
+        self.roi = kw["roi"]  # (cx, cy, side) of the final crop, photo pixels
+        self.pose_score = kw["pose_score"]
+        self.n_people = kw["n_people"]
+        self.warnings = kw["warnings"]
+        self.image_size = kw["image_size"]  # (width, height)
+
+    def coco17(self):
+        """The 17 COCO keypoints (nose, eyes, ears, shoulders, elbows, wrists, hips, knees, ankles)."""
+        return self.landmarks2d[list(bp.COCO17_FROM_BLAZEPOSE)]
+
+
+# ---------------------------------------------------------------------------------------------- sampling
+
+
+def box_downscale(img, f):
+    """Average f×f blocks (the trailing partial block is dropped); no full-size temporary.
+
+    Rows are summed first (a reduction over contiguous rows, fast), then the columns of the result,
+    which is only 1/f of the image."""
+    if f <= 1:
+        return img
+    h, w = img.shape[0] // f, img.shape[1] // f
+    tail = img.shape[2:]
+    c = int(np.prod(tail)) if tail else 1
+    out = np.empty((h, w) + tail, np.float32)
+    band = max(1, (64 << 20) // max(1, img.shape[1] * c * 4 * f))  # output rows per band (~64 MB read)
+    for r0 in range(0, h, band):
+        r1 = min(h, r0 + band)
+        rows = img[r0 * f : r1 * f, : w * f].reshape(r1 - r0, f, w * f * c).sum(axis=1, dtype=np.float32)
+        out[r0:r1] = rows.reshape(r1 - r0, w, f, *tail).sum(axis=2, dtype=np.float32)
+    out *= 1.0 / (f * f)
+    return out
+
+
+def _axis_weights(q, n):
+    """Bilinear taps along one axis at index coordinates q in an axis of length n (zero outside)."""
+    j0 = np.floor(q).astype(np.int64)
+    t = (q - j0).astype(np.float32)
+    j1 = j0 + 1
+    w0 = (1.0 - t) * ((j0 >= 0) & (j0 < n))
+    w1 = t * ((j1 >= 0) & (j1 < n))
+    return np.clip(j0, 0, max(n - 1, 0)), np.clip(j1, 0, max(n - 1, 0)), w0.astype(np.float32), w1.astype(np.float32)
+
+
+def sample_square(img, cx, cy, side, out=bp.INPUT_SIZE):
+    """The out×out crop of the square (centre cx, cy; side) of img, zero outside the image.
+
+    Coordinates are continuous (pixel j spans [j, j+1)). Large squares are box-prefiltered by an
+    integer factor before the bilinear resample, so a big photo is not aliased."""
+    H, W = img.shape[:2]
+    x0, y0 = cx - side / 2.0, cy - side / 2.0
+    rx0, ry0 = max(int(np.floor(x0)) - 1, 0), max(int(np.floor(y0)) - 1, 0)
+    rx1, ry1 = min(int(np.ceil(x0 + side)) + 1, W), min(int(np.ceil(y0 + side)) + 1, H)
+    crop = np.zeros((out, out) + img.shape[2:], np.float32)
+    if rx1 <= rx0 or ry1 <= ry0:
+        return crop
+    k = max(1, int(side // out))  # box-prefilter so the region is out..2·out pixels
+    reg = box_downscale(img[ry0:ry1, rx0:rx1], k)
+    if reg.shape[0] == 0 or reg.shape[1] == 0:
+        return crop
+    centres = (np.arange(out, dtype=np.float64) + 0.5) * (side / out)
+    qy = (y0 + centres - ry0) / k - 0.5
+    qx = (x0 + centres - rx0) / k - 0.5
+    yj0, yj1, wy0, wy1 = _axis_weights(qy, reg.shape[0])
+    xj0, xj1, wx0, wx1 = _axis_weights(qx, reg.shape[1])
+    ext = (slice(None),) + (None,) * (reg.ndim - 1)
+    rows = reg[yj0] * wy0[ext] + reg[yj1] * wy1[ext]
+    ext2 = (None, slice(None)) + (None,) * (reg.ndim - 2)
+    return (rows[:, xj0] * wx0[ext2] + rows[:, xj1] * wx1[ext2]).astype(np.float32, copy=False)
+
+
+def paste_logits(logits, cx, cy, side, shape, out_mask=None, band=MASK_BAND_ROWS):
+    """Threshold (> 0) the crop's logit map resampled onto an image of ``shape`` (H, W): bool H×W.
+
+    Only the pixels inside the square are computed, band by band, so memory stays bounded. When the
+    square is over 4× the map's resolution, the bilinear map is evaluated on a grid of k×k photo
+    pixels (k = side // 1024) and repeated: the edge moves by under k/2 pixels."""
+    H, W = shape
+    mask = np.zeros((H, W), bool) if out_mask is None else out_mask
+    n = logits.shape[0]
+    x0, y0 = cx - side / 2.0, cy - side / 2.0
+    px0, py0 = max(int(np.floor(x0)), 0), max(int(np.floor(y0)), 0)
+    px1, py1 = min(int(np.ceil(x0 + side)), W), min(int(np.ceil(y0 + side)), H)
+    if px1 <= px0 or py1 <= py0:
+        return mask
+    k = max(1, int(side // (4 * n)))
+    xs = np.arange(px0, px1, k)
+    qx = (xs + 0.5 * k - x0) * (n / side) - 0.5
+    xj0, xj1, wx0, wx1 = _axis_weights(np.clip(qx, 0, n - 1), n)
+    cols = logits[:, xj0] * wx0 + logits[:, xj1] * wx1  # (n, columns)
+    band = max(k, band - band % k)
+    for b0 in range(py0, py1, band):
+        b1 = min(b0 + band, py1)
+        ys = np.arange(b0, b1, k)
+        qy = (ys + 0.5 * k - y0) * (n / side) - 0.5
+        yj0, yj1, wy0, wy1 = _axis_weights(np.clip(qy, 0, n - 1), n)
+        vals = (cols[yj0] * wy0[:, None] + cols[yj1] * wy1[:, None]) > 0
+        if k > 1:
+            vals = np.repeat(np.repeat(vals, k, axis=0)[: b1 - b0], k, axis=1)[:, : px1 - px0]
+        mask[b0:b1, px0:px1] = vals
+    return mask
+
+
+# ------------------------------------------------------------------------------------------------ search
+
+
+class _Estimate:
+    """One model pass mapped into the frame of the image it was sampled from."""
+
+    def __init__(self, out, cx, cy, side):
+        s = side / bp.INPUT_SIZE
+        x0, y0 = cx - side / 2.0, cy - side / 2.0
+        self.out = out
+        self.roi = (cx, cy, side)
+        self.xy = out.landmarks[:, :2] * s + (x0, y0)
+        self.z = out.landmarks[:, 2] * s
+        self.aux = out.aux[:, :2] * s + (x0, y0)
+        self.score = out.pose_flag
+
+    def next_roi(self):
+        """Rotation-free square from the hip centre and the full-body scale point (mediapipe's ROI)."""
+        c, p = self.aux[0], self.aux[1]
+        side = ROI_SCALE * float(np.hypot(*(p - c)))
+        # guard against a degenerate scale point: never smaller than the landmarks' extent
+        ext = self.xy.max(0) - self.xy.min(0)
+        side = max(side, 1.1 * float(ext.max()), 8.0)
+        return float(c[0]), float(c[1]), side
+
+    def plausible(self):
+        """A person fills a good part of their own ROI (a full body spans ~0.75 of it); a confident
+        flag whose landmarks huddle in a corner of the crop is texture, not a person."""
+        ext = self.xy.max(0) - self.xy.min(0)
+        return self.score >= POSE_THRESHOLD and float(ext.max()) >= MIN_FILL * self.roi[2]
+
+    def body_box(self):
+        """Rough box around the body from the landmarks, with room for the top of the head and feet."""
+        lo, hi = self.xy.min(0), self.xy.max(0)
+        h = hi[1] - lo[1]
+        pad = np.array([0.12 * h, 0.15 * h])
+        return np.concatenate([lo - pad, hi + pad])
+
+
+def _run(model, img, roi):
+    cx, cy, side = roi
+    return _Estimate(model(sample_square(img, cx, cy, side)), cx, cy, side)
+
+
+def _refine(model, img, est, steps=REFINE_STEPS):
+    """Re-run on the ROI the estimate implies. None unless the person is confirmed there (a hit in a
+    search window that vanishes in its own ROI is a false alarm: textures, objects)."""
+    for i in range(steps):
+        nxt = _run(model, img, est.next_roi())
+        if nxt.score < POSE_THRESHOLD and i == 0:
+            b = est.body_box()  # second opinion: a square around the landmarks
+            side = 1.15 * float(max(b[2] - b[0], b[3] - b[1]))
+            nxt = _run(model, img, ((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0, side))
+        if not nxt.plausible():
+            return est if i > 0 else None
+        est = nxt
+    return est
+
+
+def _windows(h, w):
+    """Search squares (cx, cy, side) in a h×w image, coarse to fine."""
+    yield [(w / 2.0, h / 2.0, float(max(h, w)))]
+    short = float(min(h, w))
+    for frac in (1.0, 0.55):
+        side = short * frac
+        if frac == 1.0 and abs(h - w) < 0.2 * short:
+            continue
+        step = side / 2.0
+        nx = max(1, int(np.ceil((w - side) / step)) + 1)
+        ny = max(1, int(np.ceil((h - side) / step)) + 1)
+        xs = np.linspace(side / 2.0, w - side / 2.0, nx) if nx > 1 else [w / 2.0]
+        ys = np.linspace(side / 2.0, h - side / 2.0, ny) if ny > 1 else [h / 2.0]
+        yield [(float(x), float(y), side) for y in ys for x in xs]
+
+
+def _person_windows(h, w, ref_height, boxes):
+    """Windows sized for another person like the ones found (1.2× and 0.85× their height), placed
+    where the painted-over boxes leave room."""
+    for scale in (1.2, 0.85):
+        side = min(scale * ref_height, float(max(h, w)))
+        step = side / 2.0
+        nx = max(1, int(np.ceil((w - side) / step)) + 1)
+        ny = max(1, int(np.ceil((h - side) / step)) + 1)
+        xs = np.linspace(side / 2.0, w - side / 2.0, nx) if nx > 1 else [w / 2.0]
+        ys = np.linspace(side / 2.0, h - side / 2.0, ny) if ny > 1 else [h / 2.0]
+        level = []
+        for y in ys:
+            for x in xs:
+                win = (x - side / 2.0, y - side / 2.0, x + side / 2.0, y + side / 2.0)
+                covered = sum(_overlap(win, b) for b in boxes) / (side * side)
+                if covered <= 0.4:
+                    level.append((float(x), float(y), side))
+        yield level
+
+
+def _overlap(a, b):
+    return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+
+
+def _find_people(model, work, progress=None):
+    """Every person found in the working image: list of refined estimates (work coordinates).
+
+    Coarse-to-fine windows until someone is found; then windows sized like that person look for
+    others (people well under a third of the largest one's height are ignored)."""
+    img = work.copy()
+    fill = img.reshape(-1, img.shape[-1]).mean(0)
+    h, w = img.shape[:2]
+    people = []
+    boxes = []
+    passes = [0]
+
+    def search(level, min_height):
+        for roi in level:
+            while len(people) < MAX_PEOPLE and passes[0] < MAX_PASSES:
+                est = _run(model, img, roi)
+                passes[0] += 1
+                if est.score < POSE_THRESHOLD:
+                    break
+                est = _refine(model, img, est)
+                passes[0] += REFINE_STEPS
+                if est is None:
+                    break
+                if any(_inside(est.aux[0], b) for b in boxes):
+                    break  # the same person again: this window holds nobody new
+                box = est.body_box()
+                if box[3] - box[1] < min_height:
+                    break
+                people.append(est)
+                boxes.append(box)
+                x0, y0, x1, y1 = _clip_box(box, w, h)
+                img[y0:y1, x0:x1] = fill
+                if progress:
+                    progress(min(0.6, 0.1 + 0.1 * len(people)), "Finding the person")
+
+    for level in _windows(h, w):
+        search(level, 0.0)
+        if people:
+            break
+    if people:
+        ref = max(b[3] - b[1] for b in boxes)
+        for level in _person_windows(h, w, ref, boxes):
+            search(level, 0.33 * ref)
+    return people
+
+
+def _inside(pt, box):
+    return box[0] <= pt[0] <= box[2] and box[1] <= pt[1] <= box[3]
+
+
+def _clip_box(box, w, h):
+    x0, y0 = max(int(np.floor(box[0])), 0), max(int(np.floor(box[1])), 0)
+    x1, y1 = min(int(np.ceil(box[2])), w), min(int(np.ceil(box[3])), h)
+    return x0, y0, x1, y1
+
+
+def _largest_component(mask):
+    from scipy import ndimage
+
+    labels, n = ndimage.label(mask)
+    if n <= 1:
+        return mask, n
+    sizes = np.bincount(labels.ravel())[1:]
+    return labels == (int(np.argmax(sizes)) + 1), n
+
+
+def _bbox(mask):
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return None
+    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
+
+
+def _mask_components(mask, min_frac=0.15):
+    """Number of connected regions in a user mask at least min_frac the size of the largest."""
+    from scipy import ndimage
+
+    small = mask[:: max(1, max(mask.shape) // 512), :: max(1, max(mask.shape) // 512)]
+    labels, n = ndimage.label(small)
+    if n <= 1:
+        return n
+    sizes = np.bincount(labels.ravel())[1:]
+    return int((sizes >= min_frac * sizes.max()).sum())
+
+
+# ----------------------------------------------------------------------------------------------- public
+
+
+def detect_person(photo, progress=None, model=None, threads=None):
+    """Find the person in ``photo`` (a Photo or a path) and return a PersonResult.
+
+    Raises NoPersonError when nobody is found, InputError when the person is under 128 px tall or
+    the file cannot be read."""
+    if not isinstance(photo, Photo):
+        photo = load_photo(os.fspath(photo))
+    name = os.path.basename(photo.path) if photo.path else "the photo"
+    model = model or bp.default_model(threads)
+    rgb = photo.rgb
+    H, W = rgb.shape[:2]
+    warnings = []
+    if progress:
+        progress(0.0, "Finding the person")
+
+    f = max(1, int(np.ceil(max(H, W) / WORK_SIDE)))
+    work = box_downscale(rgb, f)
+    n_people = 0
+    user_mask = photo.mask if photo.mask is not None and photo.mask.any() else None
+
+    people = _find_people(model, work, progress)
+    if user_mask is not None:
+        n_people = _mask_components(user_mask)
+        if not people:
+            # the user's mask says where the person is: search a square around it
+            bx = _bbox(_largest_component(user_mask[::f, ::f])[0])
+            if bx is not None:
+                cx, cy = (bx[0] + bx[2]) / 2.0, (bx[1] + bx[3]) / 2.0
+                side = 1.2 * max(bx[2] - bx[0], bx[3] - bx[1])
+                est = _run(model, work, (cx, cy, side))
+                if est.score >= POSE_THRESHOLD:
+                    est = _refine(model, work, est)
+                    people = [est] if est is not None else []
+    if not people:
+        raise NoPersonError(
+            f"No person found in {name}: use a photo that shows one person's whole body, at least "
+            f"{MIN_PERSON_PX} px tall and filling a good part of the frame (crop the photo if the person is small)."
+        )
+    n_people = max(n_people, len(people))
+    if progress:
+        progress(0.7, "Finding the person")
+
+    def height_of(est):
+        b = est.body_box()
+        return b[3] - b[1]
+
+    best = max(people, key=height_of)
+    if n_people > 1:
+        warnings.append(f"{n_people} people were found in {name}; the largest one is used.")
+
+    if f == 1:
+        est = best  # the working image is the photo: the refined estimate is final
+    else:  # final pass on the full-resolution photo
+        cx, cy, side = best.next_roi()
+        est = _run(model, rgb, (cx * f, cy * f, side * f))
+        if est.score < POSE_THRESHOLD:  # keep the working-image estimate
+            est = _Estimate(best.out, *(v * f for v in best.roi))
+    if progress:
+        progress(0.85, "Person mask")
+
+    if user_mask is not None:
+        mask = user_mask
+        mask_source = photo.mask_source
+    else:
+        mask = paste_logits(est.out.seg_logits, *est.roi, (H, W))
+        mask, _ = _largest_component(mask)
+        mask_source = "blazepose"
+    box = _bbox(mask)
+    if box is None:
+        raise NoPersonError(f"No person found in {name}: the person mask is empty.")
+    height = box[3] - box[1]
+    if height < MIN_PERSON_PX:
+        raise InputError(
+            f"The person in {name} is only {height} px tall: the photo is too small. "
+            f"Use a photo where the person is at least {MIN_PERSON_PX} px tall."
+        )
+    if progress:
+        progress(1.0, "Person found")
+    return PersonResult(
+        landmarks2d=est.xy.astype(np.float32),
+        landmarks_z=est.z.astype(np.float32),
+        visibility=est.out.visibility.astype(np.float32),
+        presence=est.out.presence.astype(np.float32),
+        world=est.out.world.astype(np.float32),
+        mask=mask,
+        mask_source=mask_source,
+        bbox=box,
+        height_px=int(height),
+        roi=tuple(float(v) for v in est.roi),
+        pose_score=float(est.score),
+        n_people=int(n_people),
+        warnings=warnings,
+        image_size=(W, H),
+    )

@@ -1,0 +1,203 @@
+"""The whole job, bpy-free: one photo in, one rigged and textured ``Character`` out.
+
+Stages run in order, each timed; ``progress(fraction, stage)`` reports the overall fraction and the
+stage's name, and ``cancel()`` (when given) is polled between stages and inside long stages, raising
+``CancelledError``. The learned path runs when the user's models are installed and valid (or when it is
+forced); otherwise the built-in path. Only ``operators/`` and ``batch.py`` hand the result to Blender.
+"""
+
+import os
+import time
+from dataclasses import dataclass, field
+
+from .errors import CancelledError, CharPhotoError, InputError, ModelError
+
+TEXTURE_SIZES = (1024, 2048, 4096)
+REST_POSES = ("A", "T")
+PATHS = ("auto", "builtin", "learned")
+
+# Relative cost of each stage, for a progress bar that moves evenly (measured on the built-in path).
+STAGE_WEIGHTS = {
+    "Reading the photo": 0.02,
+    "Finding the person": 0.08,
+    "Reconstructing the body": 0.35,
+    "Rigging": 0.15,
+    "Simplifying the mesh": 0.1,
+    "Unwrapping UVs": 0.15,
+    "Baking the texture": 0.15,
+}
+
+
+@dataclass
+class Options:
+    texture_size: int = 2048
+    target_faces: int = 40000
+    rest_pose: str = "A"            # "A" or "T"
+    path: str = "auto"              # "auto", "builtin" or "learned"
+    models_dir: str = ""
+    smpl_file: str = ""
+    threads: int = 0                # 0 = every core
+
+    def check(self):
+        if self.texture_size not in TEXTURE_SIZES:
+            raise InputError(f"Texture size {self.texture_size} is not one of {', '.join(map(str, TEXTURE_SIZES))}.")
+        if not 2000 <= self.target_faces <= 500000:
+            raise InputError(f"Mesh density {self.target_faces} faces is outside 2,000–500,000.")
+        if self.rest_pose not in REST_POSES:
+            raise InputError(f"Rest pose '{self.rest_pose}' is not one of A, T.")
+        if self.path not in PATHS:
+            raise InputError(f"Path '{self.path}' is not one of {', '.join(PATHS)}.")
+        return self
+
+
+@dataclass
+class Result:
+    character: object
+    report: dict = field(default_factory=dict)
+
+
+class _Stages:
+    """Times stages and maps each stage's own 0–1 progress onto the whole job's."""
+
+    def __init__(self, progress, cancel):
+        self._progress = progress
+        self._cancel = cancel
+        self.seconds = {}
+        self._done = 0.0
+        self._stage = None
+        self._t0 = None
+
+    def check_cancel(self):
+        if self._cancel is not None and self._cancel():
+            raise CancelledError("Cancelled by the user; nothing was added.")
+
+    def begin(self, stage):
+        self.check_cancel()
+        self._stage, self._t0 = stage, time.perf_counter()
+        self.report(0.0)
+
+    def report(self, fraction, stage=None):
+        """Progress callback handed to the core stages (also polls cancel)."""
+        self.check_cancel()
+        if self._progress is not None:
+            w = STAGE_WEIGHTS.get(self._stage, 0.0)
+            label = self._stage if stage is None or stage == self._stage else f"{self._stage}: {stage}"
+            self._progress(min(1.0, self._done + w * max(0.0, min(1.0, fraction))), label)
+
+    def end(self):
+        self.seconds[self._stage] = round(time.perf_counter() - self._t0, 3)
+        self._done += STAGE_WEIGHTS.get(self._stage, 0.0)
+
+
+def learned_models_ready(options):
+    """(ready, reason): whether the learned path can run with these options."""
+    from .inference.model_registry import check_models
+
+    if not options.models_dir:
+        return False, "no learned models folder is set"
+    bad = [s for s in check_models(options.models_dir) if not s.ok]
+    if bad:
+        return False, "; ".join(f"{s.spec.filename}: {s.message}" for s in bad)
+    if not options.smpl_file or not os.path.isfile(options.smpl_file):
+        return False, "the SMPL model file is not set or not found"
+    return True, ""
+
+
+def choose_path(options):
+    if options.path == "builtin":
+        return "builtin", []
+    ready, why = learned_models_ready(options)
+    if options.path == "learned":
+        if not ready:
+            raise ModelError(f"The learned path was asked for but cannot run: {why}. "
+                             "Set the models folder and SMPL file in the preferences, or use the built-in path.")
+        return "learned", []
+    return ("learned", []) if ready else ("builtin", [])
+
+
+def run(photo_path, options=None, progress=None, cancel=None):
+    """Photo → Result(character, report). Raises CharPhotoError subclasses for anything the user can fix."""
+    options = (options or Options()).check()
+    stages = _Stages(progress, cancel)
+    t_start = time.perf_counter()
+    warnings = []
+
+    stages.begin("Reading the photo")
+    from .inference.photo import load_photo
+    photo = load_photo(photo_path)
+    stages.end()
+
+    path, why = choose_path(options)
+    warnings += why
+
+    if path == "builtin":
+        stages.begin("Finding the person")
+        from .inference.person import detect_person
+        person = detect_person(photo, progress=stages.report, threads=options.threads or None)
+        warnings += list(getattr(person, "warnings", []))
+        stages.end()
+
+        stages.begin("Reconstructing the body")
+        from .inference import builtin_path
+        recon = builtin_path.reconstruct_builtin(photo, person, options, progress=stages.report)
+        stages.end()
+
+        stages.begin("Rigging")
+        character = builtin_path.character_from_builtin(recon, options, progress=stages.report)
+        stages.end()
+    else:
+        stages.begin("Finding the person")
+        from .inference.person import detect_person
+        person = detect_person(photo, progress=stages.report, threads=options.threads or None)
+        warnings += list(getattr(person, "warnings", []))
+        stages.end()
+
+        stages.begin("Reconstructing the body")
+        from .inference import learned_path
+        recon = learned_path.reconstruct_learned(photo, person, options, progress=stages.report)
+        stages.end()
+
+        stages.begin("Rigging")
+        character = learned_path.character_from_learned(recon, options, progress=stages.report)
+        stages.end()
+
+    stages.begin("Simplifying the mesh")
+    from .texturing.decimate import decimate_character
+    character = decimate_character(character, target_faces=options.target_faces, progress=stages.report)
+    stages.end()
+
+    stages.begin("Unwrapping UVs")
+    from .texturing.uv_atlas import unwrap_character
+    character = unwrap_character(character, progress=stages.report)
+    stages.end()
+
+    stages.begin("Baking the texture")
+    from .texturing.bake import bake_character
+    character = bake_character(character, size=options.texture_size, progress=stages.report)
+    stages.end()
+
+    character.validate()
+    numbers = dict(getattr(recon, "numbers", {}) or {})
+    warnings += list(numbers.pop("warnings", []))
+    name = os.path.splitext(os.path.basename(photo_path))[0]
+    character.name = name
+    character.metadata.update({"photo": os.path.abspath(photo_path), "path": path})
+    report = {
+        "photo": os.path.abspath(photo_path),
+        "path": path,
+        "seconds": stages.seconds,
+        "total_seconds": round(time.perf_counter() - t_start, 3),
+        "vertices": int(character.n_verts),
+        "faces": int(len(character.faces)),
+        "bones": int(character.n_joints),
+        "texture_size": int(options.texture_size),
+        "silhouette_iou": numbers.get("silhouette_iou"),
+        "fit": numbers,
+        "warnings": warnings,
+    }
+    if progress is not None:
+        progress(1.0, "Done")
+    return Result(character, report)
+
+
+__all__ = ["Options", "Result", "run", "choose_path", "learned_models_ready", "CharPhotoError"]

@@ -1,0 +1,157 @@
+"""Un-posing a clothed mesh into the character's rest pose (A-pose by default, T-pose on request).
+
+Conventions (``skinning.py``): local rotations are relative to the body model's zero pose and expressed in
+the zero pose's axis-aligned frames. A rest pose is such a set of rotations (``rest_pose_rotations``); the
+character's rest skeleton is the body posed that way, with axis-aligned joint frames again, so the photo
+pose becomes rotations ``Q`` relative to the rest (``relative_rotations``): world(Q)·world(rest) = world(photo).
+
+Un-posing a clothed vertex x (in the photo pose, body frame) with its skinning influences:
+    rest = T_v(Q)⁻¹ · x − δ_v
+where T_v(Q) = Σ_k w_k A_k(Q) is the vertex's blended transform of the *character's own* skinning from the
+rest pose to the photo pose (what Blender's Armature modifier applies), and δ_v removes the body model's
+pose-dependent offsets: for SMPL, δ = L_rest · (P(photo) − P(rest)) (the pose blend shapes of the photo
+pose replaced by those of the rest pose, turned into rest-pose axes by the rest pose's blended rotation),
+carried from body vertices to the clothed vertex by the weight transfer's closest-point correspondence.
+``repose`` is the exact inverse: x = T_v(Q) · (rest + δ_v).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from . import skinning
+from .weights import SkinWeights, transfer_weights
+
+_ARM_WORDS = {"left": ("left_shoulder", "left_elbow"), "right": ("right_shoulder", "right_elbow")}
+
+
+def _rotation_between(a, b):
+    """The smallest rotation taking unit vector a onto unit vector b."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis), float(np.dot(a, b))
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        perp = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
+        return skinning.rodrigues(np.pi * perp / np.linalg.norm(perp))
+    return skinning.rodrigues(axis / s * np.arctan2(s, c))
+
+
+def arm_joints(model):
+    """{'left': (shoulder, elbow), 'right': (…)} joint indices: ``model.arm_joints`` or SMPL-style names."""
+    arms = getattr(model, "arm_joints", None)
+    if arms:
+        return arms
+    names = [n.lower() for n in model.joint_names]
+    try:
+        return {side: (names.index(s), names.index(e)) for side, (s, e) in _ARM_WORDS.items()}
+    except ValueError:
+        raise InputError(f"The body model '{model.name}' does not say where its arms are; "
+                         "an A-pose or T-pose rest cannot be built (use rest_pose='zero').") from None
+
+
+def rest_pose_rotations(model, shape=None, rest_pose="A", arm_angle_deg=45.0):
+    """Local rotations (J×3×3, relative to the zero pose) of the rest pose.
+
+    ``rest_pose``: 'A' (upper arms ``arm_angle_deg`` below horizontal in the frontal plane), 'T' (arms
+    horizontal), 'zero' (the body model's own zero pose), or a (J, 3, 3) array used as it is.
+    """
+    J = model.n_joints
+    if not isinstance(rest_pose, str):
+        R = np.asarray(rest_pose, dtype=np.float64)
+        if R.shape != (J, 3, 3):
+            raise InputError(f"A rest pose needs {J} rotations, got shape {R.shape}.")
+        return R.copy()
+    kind = rest_pose.upper()
+    R = np.tile(np.eye(3), (J, 1, 1))
+    if kind == "ZERO":
+        return R
+    if kind not in ("A", "T"):
+        raise InputError(f"Unknown rest pose '{rest_pose}': choose A-pose, T-pose or the model's zero pose.")
+    _, joints = model.shaped(model.zero_shape() if shape is None else shape)
+    drop = np.radians(arm_angle_deg if kind == "A" else 0.0)
+    for shoulder, elbow in arm_joints(model).values():
+        d = joints[elbow] - joints[shoulder]
+        side = np.sign(d[0]) or 1.0
+        target = np.array([side * np.cos(drop), -np.sin(drop), 0.0])
+        # the shoulder's world rotation in the zero pose is the identity, so the local one equals it
+        R[shoulder] = _rotation_between(d, target)
+    return R
+
+
+def world_rotations(rotmats, parents):
+    W = np.array(rotmats, dtype=np.float64)
+    for j in range(1, len(parents)):
+        W[..., j, :, :] = W[..., parents[j], :, :] @ W[..., j, :, :]
+    return W
+
+
+def relative_rotations(rotmats, rest_rotmats, parents):
+    """Rotations Q (…×J×3×3) relative to the rest pose: world(Q)_j · world(rest)_j = world(photo)_j."""
+    Wq = world_rotations(rotmats, parents) @ np.swapaxes(world_rotations(rest_rotmats, parents), -1, -2)
+    Q = Wq.copy()
+    for j in range(1, len(parents)):
+        Q[..., j, :, :] = np.swapaxes(Wq[..., parents[j], :, :], -1, -2) @ Wq[..., j, :, :]
+    return Q
+
+
+def character_transforms(rest_joints, parents, rotmats, translation=None):
+    G, _ = skinning.forward_kinematics(rotmats, rest_joints, parents, translation)
+    return skinning.skinning_transforms(G, rest_joints)
+
+
+def repose(rest_verts, indices, weights, rest_joints, parents, rotmats, translation=None, offsets=None):
+    """Pose the character: LBS of (rest + pose offsets) with local rotations relative to the rest pose."""
+    A = character_transforms(rest_joints, parents, rotmats, translation)
+    pts = rest_verts if offsets is None else rest_verts + offsets
+    return skinning.lbs_sparse(pts, indices, weights, A)
+
+
+@dataclass
+class RigResult:
+    rest_verts: np.ndarray        # (N, 3) clothed mesh in the rest pose
+    rest_joints: np.ndarray       # (J, 3) joints in the rest pose
+    rest_rotmats: np.ndarray      # (J, 3, 3) the rest pose relative to the body model's zero pose
+    photo_pose: np.ndarray        # (J, 3, 3) photo pose relative to the rest pose
+    photo_translation: np.ndarray  # (3,)
+    skin: SkinWeights
+    pose_offsets: np.ndarray      # (N, 3) δ: what was removed (repose(..., offsets=δ) gives the input back)
+
+
+def unpose(model, shape, rotmats, translation, verts, faces, *, rest_pose="A", remove_pose_offsets=True,
+           skin=None, weight_options=None, progress=None):
+    """Rig and un-pose a clothed mesh that stands in the body's pose (``shape``, ``rotmats``, ``translation``).
+
+    ``verts``/``faces``: the clothed mesh, body frame, aligned with ``model.forward(shape, rotmats, translation)``.
+    ``skin``: precomputed ``SkinWeights`` (else ``transfer_weights`` with ``weight_options``).
+    """
+    report = progress or (lambda f, s: None)
+    verts = np.asarray(verts, dtype=np.float64)
+    rotmats = np.asarray(rotmats, dtype=np.float64)
+    translation = np.zeros(3) if translation is None else np.asarray(translation, dtype=np.float64)
+    shape = model.zero_shape() if shape is None else shape
+    posed = model.forward(shape, rotmats, translation)
+    if skin is None:
+        sub = (lambda f, s: report(0.8 * f, s)) if progress else None
+        skin = transfer_weights(posed.verts, model.faces, model.weights, model.parents, verts, faces,
+                                progress=sub, **(weight_options or {}))
+    report(0.8, "Un-posing to the rest pose")
+    R_rest = rest_pose_rotations(model, shape, rest_pose)
+    rest_body = model.forward(shape, R_rest)
+    Q = relative_rotations(rotmats, R_rest, model.parents)
+    A = character_transforms(rest_body.joints, model.parents, Q, translation)
+    T = skinning.blend_transforms_sparse(A, skin.indices, skin.weights.astype(np.float64))
+    rest = np.linalg.solve(T[:, :, :3], (verts - T[:, :, 3])[..., None])[..., 0]
+    delta = np.zeros_like(rest)
+    if remove_pose_offsets:
+        P = model.pose_offsets(np.stack([rotmats, R_rest]))
+        if np.ndim(P):
+            L_rest = skinning.blend_transforms(rest_body.transforms, model.weights)[:, :, :3]
+            body_delta = np.einsum("vab,vb->va", L_rest, P[0] - P[1])
+            delta = skin.correspondence.interpolate(model.faces, body_delta)
+            rest = rest - delta
+    report(1.0, "Un-posed")
+    return RigResult(rest, rest_body.joints, R_rest, Q, translation, skin, delta)

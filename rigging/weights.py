@@ -1,0 +1,303 @@
+"""Skinning-weight transfer from a posed body to a clothed mesh in the same pose.
+
+Steps (all vectorised; loops run over joints or smoothing iterations, never over vertices):
+1. Correspondence: for every clothed vertex, the closest point on the body surface (exact point–triangle
+   distance over the k faces whose centroids are nearest, from a cKDTree), as a face index and
+   barycentric coordinates. The same correspondence carries any other per-body-vertex quantity (e.g.
+   SMPL's pose-dependent offsets, see ``unpose.py``).
+2. Weights = barycentric blend of that face's three vertex weight rows.
+3. Smoothing over the clothed mesh's own connectivity: ``iterations`` steps of w ← (1−λ)w + λ·mean(neighbours)
+   with a sparse adjacency matrix.
+4. The far rule (loose skirts, long hair, capes): a vertex far from the body must not be torn between
+   branches of the skeleton (both legs, say). Its weights are collapsed onto one chain of the joint tree
+   (``chain_weights``): walking down from the root, at each joint whose child subtrees hold masses
+   m1 ≥ m2 ≥ …, the dominant subtree keeps (m1 − m2)/m1 of its weight and the rest moves onto that joint.
+   So a skirt hem between the legs (left and right hip about equal) collapses onto the pelvis, a hem at
+   the side weighted to one thigh stays on that leg's chain (thigh + pelvis, never the other leg), hair
+   keeps head + neck, and the result varies continuously along the hem. The far weights blend in with distance: factor f = smoothstep((dist − near) / (far − near)), weights =
+   (1−f)·near_weights + f·chain_weights, so vertices within ``near`` of the body are untouched and those
+   beyond ``far`` lie on a single chain.
+5. Pruning to at most ``max_influences`` (4) largest weights, renormalised to sum 1.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+from scipy.spatial import cKDTree
+
+
+def _noop(fraction, stage):
+    pass
+
+
+@dataclass
+class Correspondence:
+    face: np.ndarray      # (N,) body face index of each query's closest point
+    bary: np.ndarray      # (N, 3) barycentric coordinates within that face
+    point: np.ndarray     # (N, 3) the closest point
+    distance: np.ndarray  # (N,) distance from the query to it
+
+    def interpolate(self, body_faces, values):
+        """Blend per-body-vertex ``values`` (Vb×…) at the closest points: (N×…)."""
+        corners = np.asarray(values)[np.asarray(body_faces)[self.face]]  # N×3×…
+        return np.einsum("nk,nk...->n...", self.bary, corners)
+
+
+def _dot(x, y):
+    return x[..., 0] * y[..., 0] + x[..., 1] * y[..., 1] + x[..., 2] * y[..., 2]
+
+
+def closest_points_on_triangles(p, a, b, c):
+    """Closest points on triangles (a, b, c) to points p (all …×3): (point, barycentrics …×3).
+
+    Voronoi-region tests after Ericson, "Real-Time Collision Detection" §5.1.5, vectorised with masks.
+    """
+    ab, ac = b - a, c - a
+    ap, bp, cp = p - a, p - b, p - c
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = vb / denom
+        w = vc / denom
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    bad = ~np.isfinite(v) | ~np.isfinite(w)  # degenerate triangle: fall back to the edge tests below
+    v[bad], w[bad] = 1 / 3, 1 / 3
+    # later assignments win: apply the region tests in reverse priority
+    zero, one = np.zeros_like(v), np.ones_like(v)
+    for mask, vv, ww in (
+        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1 - t_bc, t_bc),  # edge BC
+        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), zero, t_ac),                # edge AC
+        ((d6 >= 0) & (d5 <= d6), zero, one),                             # vertex C
+        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), t_ab, zero),                 # edge AB
+        ((d3 >= 0) & (d4 <= d3), one, zero),                             # vertex B
+        ((d1 <= 0) & (d2 <= 0), zero, zero),                             # vertex A
+    ):
+        v = np.where(mask, vv, v)
+        w = np.where(mask, ww, w)
+    v = np.nan_to_num(v)
+    w = np.nan_to_num(w)
+    point = a + v[..., None] * ab + w[..., None] * ac
+    return point, np.stack([1 - v - w, v, w], axis=-1)
+
+
+def _face_samples(tri, spacing):
+    """Points covering every triangle at about ``spacing``: centroids of an m×m split of each face.
+
+    Returns (samples S×3, owning face S, bound S) where every point of the face lies within ``bound`` of
+    one of its samples (bound = longest edge / m).
+    """
+    edges = np.stack([tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 1], tri[:, 0] - tri[:, 2]], axis=1)
+    longest = np.linalg.norm(edges, axis=-1).max(axis=1)
+    m = np.clip(np.ceil(longest / spacing), 1, 32).astype(np.int64)
+    pts, owner, bound = [], [], []
+    for mm in np.unique(m):
+        faces = np.flatnonzero(m == mm)
+        # barycentric centroids of the mm² sub-triangles (upward and downward ones)
+        i, j = np.meshgrid(np.arange(mm), np.arange(mm), indexing="ij")
+        up = (i + j) <= mm - 1
+        b_up = np.stack([i[up] + 1 / 3, j[up] + 1 / 3], -1)
+        down = (i + j) <= mm - 2
+        b_dn = np.stack([i[down] + 2 / 3, j[down] + 2 / 3], -1)
+        b = np.concatenate([b_up, b_dn]) / mm
+        bary = np.concatenate([1 - b.sum(axis=1, keepdims=True), b], axis=1)  # n×3
+        t = tri[faces]
+        pts.append(np.einsum("nk,fkc->fnc", bary, t).reshape(-1, 3))
+        owner.append(np.repeat(faces, len(bary)))
+        bound.append(np.repeat(longest[faces] / mm, len(bary)))
+    return np.concatenate(pts), np.concatenate(owner), np.concatenate(bound)
+
+
+def closest_points(body_verts, body_faces, query, k=8, chunk=16384, spacing=None):
+    """Closest point on the body surface for every query point.
+
+    Candidate faces are the owners of the k nearest surface samples (cKDTree over ``_face_samples``, about
+    one sample per ``spacing``, by default the median edge length); the exact point–triangle distance picks
+    the best. The nearest sample's own face is always a candidate, so the distance found exceeds the true
+    one by at most the sampling bound (≤ ``spacing``); with k candidates it is exact nearly everywhere.
+    """
+    body_verts = np.asarray(body_verts, dtype=np.float64)
+    body_faces = np.asarray(body_faces, dtype=np.int64)
+    query = np.asarray(query, dtype=np.float64)
+    tri = body_verts[body_faces]
+    if spacing is None:
+        spacing = float(np.median(np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1))) or 1e-3
+    samples, owner, _ = _face_samples(tri, spacing)
+    tree = cKDTree(samples)
+    k = min(k, len(samples))
+    n = len(query)
+    face = np.empty(n, dtype=np.int64)
+    bary = np.empty((n, 3))
+    point = np.empty((n, 3))
+    dist = np.empty(n)
+    for lo in range(0, n, chunk):
+        q = query[lo:lo + chunk]
+        _, cand = tree.query(q, k=k, workers=-1)
+        cand = owner[cand.reshape(len(q), k)]
+        t = tri[cand]  # m×k×3×3
+        pts, bc = closest_points_on_triangles(q[:, None, :], t[..., 0, :], t[..., 1, :], t[..., 2, :])
+        diff = pts - q[:, None]
+        d2 = np.einsum("mki,mki->mk", diff, diff)
+        best = np.argmin(d2, axis=1)
+        r = np.arange(len(q))
+        face[lo:lo + chunk], bary[lo:lo + chunk], point[lo:lo + chunk] = cand[r, best], bc[r, best], pts[r, best]
+        dist[lo:lo + chunk] = np.sqrt(d2[r, best])
+    return Correspondence(face, bary, point, dist)
+
+
+def neighbour_mean_operator(faces, n_verts):
+    """Sparse row-normalised adjacency (V×V) of a triangle mesh: (M @ x)[v] = mean of v's neighbours."""
+    f = np.asarray(faces, dtype=np.int64)
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
+    A = scipy.sparse.csr_matrix((np.ones(len(i), dtype=np.float32), (i, j)), shape=(n_verts, n_verts))
+    A.data[:] = 1.0  # duplicate edges count once
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    isolated = deg == 0
+    A = A + scipy.sparse.diags(isolated.astype(np.float32))  # isolated vertices keep their value
+    deg[isolated] = 1
+    return scipy.sparse.diags((1.0 / deg).astype(np.float32)) @ A
+
+
+def smooth(values, operator, iterations=10, strength=0.5):
+    """``iterations`` explicit Laplacian steps: x ← (1−λ)x + λ·M x."""
+    x = values
+    for _ in range(iterations):
+        x = (1 - strength) * x + strength * (operator @ x)
+    return x
+
+
+def tree_tables(parents):
+    """(ancestor-or-self matrix J×J bool: anc[a, j] = a is j or an ancestor of j; depth (J,); LCA table J×J)."""
+    parents = np.asarray(parents)
+    J = len(parents)
+    anc = np.eye(J, dtype=bool)
+    depth = np.zeros(J, dtype=np.int64)
+    for j in range(1, J):
+        anc[:, j] |= anc[:, parents[j]]
+        depth[j] = depth[parents[j]] + 1
+    common = anc[:, :, None] & anc[:, None, :]            # a is an ancestor of both j and k
+    lca = np.argmax(np.where(common, depth[:, None, None] + 1, 0), axis=0)  # deepest common ancestor
+    return anc, depth, lca
+
+
+def chain_weights(dense, parents, tables=None):
+    """Collapse every row of ``dense`` (N×J) onto one chain from the root (see the module docstring).
+
+    Walking down from the root, at each joint c with weighted child subtrees of masses m1 ≥ m2 ≥ …:
+    the dominant child's subtree keeps (m1 − m2)/m1 of its weights, everything else below c (the other
+    subtrees and the removed part) moves onto c, and the walk continues into the dominant child. The
+    result is continuous in the weights (at m1 = m2 both branches collapse fully onto c) and lies on a
+    single root→leaf chain. Returns (weights N×J, last joint of each chain).
+    """
+    anc, depth, _ = tree_tables(parents) if tables is None else tables
+    parents = np.asarray(parents)
+    W = np.array(dense, dtype=np.float64)
+    N, J = W.shape
+    rows = np.arange(N)
+    c = np.zeros(N, dtype=np.int64)
+    ancT = anc.T.astype(np.float64)
+    for _ in range(int(depth.max()) + 1):
+        S = W @ ancT                                      # subtree masses
+        m = np.where(parents[None, :] == c[:, None], S, -1.0)
+        if J > 1:
+            top2 = np.argpartition(-m, 1, axis=1)[:, :2]
+            m_top = np.take_along_axis(m, top2, axis=1)
+            swap = m_top[:, 1] > m_top[:, 0]
+            k1 = np.where(swap, top2[:, 1], top2[:, 0])
+            m1 = np.maximum(m_top.max(axis=1), 0)
+            m2 = np.clip(m_top.min(axis=1), 0, None)
+        else:
+            break
+        go = m1 > 1e-12
+        if not go.any():
+            break
+        below = anc[c] & (np.arange(J)[None, :] != c[:, None])  # strictly inside c's subtree
+        in_k1 = anc[k1]
+        s = np.where(go, (m1 - m2) / np.where(go, m1, 1), 1.0)
+        keep = np.where(in_k1, s[:, None], np.where(below, 0.0, 1.0))
+        keep[~go] = 1.0
+        moved = (W * (1 - keep)).sum(axis=1)
+        W *= keep
+        W[rows, c] += moved
+        c = np.where(go, k1, c)
+    return W.astype(dense.dtype), c
+
+
+def prune(dense, max_influences=4):
+    """Top ``max_influences`` weights per row, renormalised: (indices N×K int32, weights N×K float32)."""
+    N, J = dense.shape
+    K = min(max_influences, J)
+    idx = np.argpartition(-dense, K - 1, axis=1)[:, :K] if J > K else np.tile(np.arange(J), (N, 1))
+    w = np.take_along_axis(dense, idx, axis=1)
+    order = np.argsort(-w, axis=1)
+    idx, w = np.take_along_axis(idx, order, axis=1), np.take_along_axis(w, order, axis=1)
+    w = np.clip(w, 0, None)
+    s = w.sum(axis=1, keepdims=True)
+    empty = s[:, 0] <= 0
+    w[empty] = 0
+    w[empty, 0] = 1
+    s[empty] = 1
+    w = w / s
+    if K < max_influences:  # pad unused slots (index 0, weight 0)
+        idx = np.pad(idx, ((0, 0), (0, max_influences - K)))
+        w = np.pad(w, ((0, 0), (0, max_influences - K)))
+    w = w.astype(np.float32)
+    w[:, 0] += 1 - w.sum(axis=1)  # exact float32 sums
+    return idx.astype(np.int32), w
+
+
+def to_dense(indices, weights, n_joints):
+    out = np.zeros((len(indices), n_joints))
+    np.add.at(out, (np.arange(len(indices))[:, None], indices), weights)
+    return out
+
+
+@dataclass
+class SkinWeights:
+    indices: np.ndarray        # (N, 4) int32
+    weights: np.ndarray        # (N, 4) float32, rows sum to 1
+    correspondence: Correspondence
+    far_factor: np.ndarray     # (N,) 0 = near the body (plain transfer) … 1 = far (single chain)
+
+
+def transfer_weights(body_verts, body_faces, body_weights, parents, verts, faces, *, max_influences=4,
+                     iterations=10, strength=0.5, near=0.03, far=0.08, k=8, progress=None):
+    """Skinning weights for the clothed mesh (``verts``, ``faces``) from the posed body in the same pose.
+
+    ``body_weights``: dense (Vb×J) rows summing to 1; ``parents``: the joint tree (parents first).
+    Distances ``near``/``far`` are in metres (the far rule of the module docstring).
+    """
+    progress = progress or _noop
+    body_weights = np.asarray(body_weights)
+    J = body_weights.shape[1]
+    progress(0.0, "Matching the clothed surface to the body")
+    corr = closest_points(body_verts, body_faces, verts, k=k)
+    progress(0.4, "Transferring skinning weights")
+    # smooth only the joints that carry weight, plus their ancestors (where the far rule may move weight)
+    tables = tree_tables(parents)
+    active = np.flatnonzero(tables[0][:, body_weights.max(axis=0) > 0].any(axis=1))
+    w = corr.interpolate(body_faces, body_weights[:, active].astype(np.float32))
+    if iterations and faces is not None and len(faces):
+        M = neighbour_mean_operator(faces, len(verts))
+        w = smooth(w, M, iterations, strength)
+    else:
+        M = None
+    progress(0.7, "Keeping loose parts on one bone chain")
+    t = np.clip((corr.distance - near) / max(far - near, 1e-9), 0, 1)
+    f = t * t * (3 - 2 * t)
+    sel = np.flatnonzero(f > 0)
+    if len(sel):
+        dense = np.zeros((len(sel), J), dtype=np.float32)
+        dense[:, active] = w[sel]
+        chained, _ = chain_weights(dense, parents, tables)
+        w[sel] = (1 - f[sel, None]) * w[sel] + f[sel, None] * chained[:, active]
+    progress(0.9, "Pruning to four influences")
+    idx, wt = prune(w, max_influences)
+    progress(1.0, "Skinning weights done")
+    return SkinWeights(active[idx].astype(np.int32), wt, corr, f)

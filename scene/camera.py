@@ -1,0 +1,80 @@
+"""A Blender camera that sees the character as the photo did, with the photo as its background image.
+
+The core's camera convention (``Character.camera``): a pinhole camera in the body model's frame (metres,
+Y up) of the character *in its photo pose*, as a dict with
+``width``, ``height`` (photo pixels), ``focal_px``, optional ``cx``, ``cy`` (principal point, pixels;
+default the centre), ``R`` (3×3) and ``t`` (3,) mapping a body-frame point X to OpenCV camera
+coordinates ``R @ X + t`` (x right, y down, z forward).
+"""
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+# core (Y up) → Blender (Z up): (x, y, z) → (x, -z, y)
+Y_UP_TO_Z_UP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+# Blender camera axes (x right, y up, looking down -z) → OpenCV camera axes (x right, y down, z forward)
+BLENDER_CAM_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+
+def camera_matrix_world(camera):
+    """4×4 camera-to-world matrix in Blender's frame for a core camera dict."""
+    R = np.asarray(camera["R"], dtype=np.float64)
+    t = np.asarray(camera["t"], dtype=np.float64)
+    M = np.eye(4)
+    M[:3, :3] = Y_UP_TO_Z_UP @ R.T @ BLENDER_CAM_TO_CV
+    M[:3, 3] = -Y_UP_TO_Z_UP @ R.T @ t
+    return M
+
+
+def configure_camera_data(cam_data, camera):
+    """Lens, sensor fit and shift of a Blender camera so it projects like the photo's camera."""
+    w, h = float(camera["width"]), float(camera["height"])
+    f = float(camera["focal_px"])
+    cx, cy = float(camera.get("cx", w / 2)), float(camera.get("cy", h / 2))
+    cam_data.type = "PERSP"
+    cam_data.sensor_fit = "HORIZONTAL" if w >= h else "VERTICAL"
+    size = max(w, h)
+    cam_data.sensor_width = cam_data.sensor_height = 36.0
+    cam_data.lens = f * 36.0 / size
+    cam_data.shift_x = -(cx - w / 2) / size
+    cam_data.shift_y = (cy - h / 2) / size
+    cam_data.clip_start = 0.01
+    cam_data.clip_end = 1000.0
+
+
+def add_photo_camera(camera, collection, parent=None, photo_path=None, name="Photo Camera"):
+    """Create the photo camera in ``collection`` (parented to ``parent`` so it moves with the character)."""
+    data = bpy.data.cameras.new(name)
+    configure_camera_data(data, camera)
+    obj = bpy.data.objects.new(name, data)
+    collection.objects.link(obj)
+    # the core frame is the armature's local frame, so relative to the armature the matrix is the same
+    local = Matrix(camera_matrix_world(camera).tolist())
+    if parent is not None:
+        obj.parent = parent
+        obj.matrix_parent_inverse = Matrix.Identity(4)
+    obj.matrix_basis = local
+    if photo_path:
+        try:
+            img = bpy.data.images.load(photo_path, check_existing=True)
+        except RuntimeError:
+            img = None
+        if img is not None:
+            data.show_background_images = True
+            bg = data.background_images.new()
+            bg.image = img
+            bg.frame_method = "FIT"
+            bg.alpha = 0.6
+    obj["charphoto_photo_camera"] = True
+    return obj
+
+
+def set_render_size_to_photo(scene, camera):
+    """The photo's aspect is the camera's: the scene renders at the photo's size (capped at 2048 px)."""
+    w, h = int(camera["width"]), int(camera["height"])
+    s = min(1.0, 2048.0 / max(w, h))
+    scene.render.resolution_x = max(1, round(w * s))
+    scene.render.resolution_y = max(1, round(h * s))
+    scene.render.resolution_percentage = 100
+    scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0

@@ -1,0 +1,173 @@
+"""UV atlas with xatlas, tuned for speed and texel use, returned per face corner on the original vertices.
+
+xatlas cuts the mesh into charts and splits vertices along the seams; its ``vmapping`` says which original
+vertex each new one came from. We keep the mesh as it is (original vertices, so topology and skin weights
+are untouched) and return the UVs per face corner, (F, 3, 2), which is how Blender stores them (per loop).
+
+Speed: with default options xatlas spends almost all its time parametrising a few very large charts (its
+cost grows faster than linearly with chart size: ~0.8 s for 10 k faces, ~8 s for 40 k on one core). Capping
+the chart area at 1/128 of the surface (``max_chart_area_fraction``) gives ~240 charts on a 40 k-face body
+and takes ~1.3 s. Packing uses a padding of ``padding_texels`` (xatlas then leaves at least twice that
+between charts) at an atlas side chosen so that this is ``2 * gutter_px`` texels of the final
+``texture_size``: a ``gutter_px`` gutter fits around every chart before a neighbour's gutter starts.
+xatlas only approximates the requested side, so the charts are repacked (``add_uv_mesh``: packing only,
+~0.07 s) until the side is within 10 % below the target. The packing resolution is about a quarter to a
+third of the texture size, which keeps packing cheap.
+
+The atlas keeps xatlas's aspect ratio inside the unit square (the longer side spans [0, 1]), so texels are
+square. UV origin is bottom-left (Blender/glTF).
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ..errors import InputError
+
+# xatlas's estimate of texels per unit for a requested resolution overshoots: the packed atlas came out
+# ~1.35-1.45x the requested size in our measurements; the first request allows for it, repacks correct it.
+_PACK_OVERSHOOT = 1.4
+
+
+@dataclass
+class UVAtlas:
+    loop_uvs: np.ndarray        # (F, 3, 2) float32, per face corner, UV origin bottom-left
+    chart_of_face: np.ndarray   # (F,) int32 chart index of every face
+    chart_count: int
+    utilization: float          # fraction of the unit UV square covered by charts (xatlas's packing count)
+    atlas_size: tuple           # (width, height) of xatlas's packed atlas, in its own texels
+    texture_size: int           # the texture size the padding was chosen for
+    chart_separation_px: float  # guaranteed chart-to-chart distance at texture_size, in texels
+    seconds: float
+
+
+def _chart_components(n_faces, out_indices):
+    """Chart of every face: faces that share an xatlas output vertex (a UV vertex) are in one chart."""
+    n_out = int(out_indices.max()) + 1 if out_indices.size else 0
+    rows = np.repeat(np.arange(n_faces), 3)
+    cols = n_faces + out_indices.reshape(-1).astype(np.int64)
+    g = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n_faces + n_out,) * 2)
+    _, labels = connected_components(g, directed=False)
+    lab = labels[:n_faces]
+    _, lab = np.unique(lab, return_inverse=True)
+    return lab.astype(np.int32)
+
+
+def _split_faces(centroids, max_part_faces):
+    """Split faces into spatially compact parts of at most ``max_part_faces`` (recursive median cuts along
+    the longest axis). Returns a list of face-index arrays."""
+    parts, done = [np.arange(len(centroids))], []
+    while parts:
+        p = parts.pop()
+        if len(p) <= max_part_faces:
+            done.append(p)
+            continue
+        c = centroids[p]
+        axis = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
+        order = np.argsort(c[:, axis], kind="stable")
+        half = len(p) // 2
+        parts += [np.sort(p[order[:half]]), np.sort(p[order[half:]])]
+    return done
+
+
+def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fraction=1 / 128,
+                padding_texels=2, rotate_charts=True, max_part_faces=12000, progress=None):
+    """Charts + packing for a triangle mesh. Returns a ``UVAtlas`` (per-corner UVs on the original faces)."""
+    import xatlas
+
+    verts = np.asarray(verts, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if verts.ndim != 2 or verts.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise InputError("UV unwrapping needs a triangle mesh: vertices (V, 3) and faces (F, 3).")
+    if texture_size < 16:
+        raise InputError(f"The texture size must be at least 16 pixels (got {texture_size}).")
+    t0 = time.perf_counter()
+    if progress is not None:
+        progress(0.0, "Unwrapping UVs")
+
+    tri = verts[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    co = xatlas.ChartOptions()
+    co.max_iterations = 1
+    if max_chart_area_fraction:
+        co.max_chart_area = float(area * max_chart_area_fraction)
+
+    # xatlas leaves at least 2 * padding (+1) of its texels between charts. Pick the packed atlas side S so
+    # that 2 * padding texels of it are 2 * gutter_px texels of the final texture: S = padding * R / gutter.
+    target_side = padding_texels * texture_size / float(gutter_px)
+
+    def pack_options(resolution):
+        po = xatlas.PackOptions()
+        po.resolution = max(int(round(resolution)), 16)
+        po.padding = int(padding_texels)
+        po.bilinear = False  # our gutter fill replaces xatlas's bilinear border
+        po.rotate_charts = bool(rotate_charts)
+        return po
+
+    atlas = xatlas.Atlas()
+    # xatlas works in float32; centre the mesh so large offsets do not cost precision
+    centred = (verts - verts.mean(axis=0)).astype(np.float32)
+    parts = _split_faces(tri.mean(axis=1), max_part_faces)
+    part_verts = []
+    for part in parts:
+        used, local = np.unique(faces[part], return_inverse=True)
+        part_verts.append(used)
+        atlas.add_mesh(centred[used], local.reshape(-1, 3).astype(np.uint32))
+    resolution = target_side / _PACK_OVERSHOOT
+    atlas.generate(co, pack_options(resolution))
+    # merge the parts back: one list of UV vertices (with their original vertex) and the faces in input order
+    vmapping, out_idx, uvs = [], np.empty((len(faces), 3), dtype=np.int64), []
+    base = 0
+    for i, (part, used) in enumerate(zip(parts, part_verts)):
+        vm_i, idx_i, uv_i = atlas.get_mesh(i)
+        vmapping.append(used[vm_i.astype(np.int64)])
+        out_idx[part] = idx_i.astype(np.int64) + base
+        uvs.append(uv_i.astype(np.float64) * (atlas.width, atlas.height))  # in atlas texels (isotropic)
+        base += len(vm_i)
+    vmapping, uvs = np.concatenate(vmapping), np.concatenate(uvs)
+    side = max(atlas.width, atlas.height)
+    chart_count = int(atlas.chart_count)
+    utilization = float(atlas.utilization) * atlas.width * atlas.height
+    # repack the charts (cheap: the charts are kept, only packing reruns) until the side is just right
+    for _ in range(4):
+        if atlas.atlas_count == 1 and 0.9 * target_side <= side <= target_side:
+            break
+        resolution *= 0.98 * target_side / side
+        re = xatlas.Atlas()
+        re.add_uv_mesh(uvs.astype(np.float32), out_idx.astype(np.uint32))
+        re.generate(xatlas.ChartOptions(), pack_options(resolution))
+        vm2, idx2, uv2 = re.get_mesh(0)
+        new_side = max(re.width, re.height)
+        if re.atlas_count == 1 and (new_side <= target_side or new_side < side):
+            vmapping, out_idx = vmapping[vm2.astype(np.int64)], idx2.astype(np.int64)
+            uvs = uv2.astype(np.float64) * (re.width, re.height)
+            side, atlas = new_side, re
+            utilization = float(re.utilization) * re.width * re.height
+    if atlas.atlas_count != 1:
+        raise InputError("The UV atlas did not fit in one texture; try a larger texture size.")
+    if progress is not None:
+        progress(0.9, "Unwrapping UVs")
+
+    # the longer side of the packed atlas spans [0, 1] (square texels)
+    uvs = uvs / float(side)
+    if out_idx.shape != faces.shape:
+        raise InputError("The UV unwrapper changed the number of faces; the mesh may be damaged.")
+    mismatch = np.any(vmapping[out_idx] != faces, axis=1)
+    if np.any(mismatch):
+        # should not happen (xatlas keeps face order); fall back to any UV vertex of the same original vertex
+        first = np.full(len(verts), -1, dtype=np.int64)
+        first[vmapping[::-1]] = np.arange(len(vmapping))[::-1]
+        out_idx[mismatch] = np.maximum(first[faces[mismatch]], 0)
+    loop_uvs = uvs[out_idx].astype(np.float32)
+    charts = _chart_components(len(faces), out_idx)
+    util = utilization / float(side * side)
+    result = UVAtlas(loop_uvs=loop_uvs, chart_of_face=charts, chart_count=chart_count,
+                     utilization=util, atlas_size=(int(atlas.width), int(atlas.height)),
+                     texture_size=int(texture_size), chart_separation_px=2 * padding_texels * texture_size / side,
+                     seconds=time.perf_counter() - t0)
+    if progress is not None:
+        progress(1.0, "Unwrapped UVs")
+    return result
