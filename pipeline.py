@@ -20,11 +20,9 @@ PATHS = ("auto", "builtin", "learned")
 STAGE_WEIGHTS = {
     "Reading the photo": 0.02,
     "Finding the person": 0.08,
-    "Reconstructing the body": 0.35,
+    "Reconstructing the body": 0.35,  # the learned path rigs inside this stage
     "Rigging": 0.15,
-    "Simplifying the mesh": 0.1,
-    "Unwrapping UVs": 0.15,
-    "Baking the texture": 0.15,
+    "Texturing": 0.4,
 }
 
 
@@ -66,6 +64,9 @@ class _Stages:
         self._done = 0.0
         self._stage = None
         self._t0 = None
+
+    def cancelled(self):
+        return self._cancel is not None and bool(self._cancel())
 
     def check_cancel(self):
         if self._cancel is not None and self._cancel():
@@ -147,37 +148,35 @@ def run(photo_path, options=None, progress=None, cancel=None):
         stages.end()
     else:
         stages.begin("Finding the person")
-        from .inference.person import detect_person
-        person = detect_person(photo, progress=stages.report, threads=options.threads or None)
-        warnings += list(getattr(person, "warnings", []))
+        if photo.mask is None:  # PIFu needs a mask: the built-in segmentation gives it
+            from .inference.person import detect_person
+            person = detect_person(photo, progress=stages.report, threads=options.threads or None)
+            warnings += list(getattr(person, "warnings", []))
+            mask = person.mask
+        else:
+            mask = photo.mask
         stages.end()
 
         stages.begin("Reconstructing the body")
         from .inference import learned_path
-        recon = learned_path.reconstruct_learned(photo, person, options, progress=stages.report)
+        from .rigging.smpl import SMPLModel
+        smpl = SMPLModel.load(options.smpl_file)
+        recon = learned_path.reconstruct(photo, options.models_dir, smpl, mask=mask, threads=options.threads,
+                                         rest_pose=options.rest_pose, progress=stages.report,
+                                         cancel=stages.cancelled)
+        character = recon.character
         stages.end()
 
-        stages.begin("Rigging")
-        character = learned_path.character_from_learned(recon, options, progress=stages.report)
-        stages.end()
-
-    stages.begin("Simplifying the mesh")
-    from .texturing.decimate import decimate_character
-    character = decimate_character(character, target_faces=options.target_faces, progress=stages.report)
-    stages.end()
-
-    stages.begin("Unwrapping UVs")
-    from .texturing.uv_atlas import unwrap_character
-    character = unwrap_character(character, progress=stages.report)
-    stages.end()
-
-    stages.begin("Baking the texture")
-    from .texturing.bake import bake_character
-    character = bake_character(character, size=options.texture_size, progress=stages.report)
+    stages.begin("Texturing")
+    from .texturing import texture_character
+    sampler = getattr(recon, "texture_sampler", None)
+    sampler_verts = getattr(recon, "texture_sampler_verts", None)
+    character = texture_character(character, texture_size=options.texture_size, target_faces=options.target_faces,
+                                  sampler=sampler, sampler_verts=sampler_verts, progress=stages.report)
     stages.end()
 
     character.validate()
-    numbers = dict(getattr(recon, "numbers", {}) or {})
+    numbers = dict(getattr(recon, "numbers", None) or getattr(recon, "stats", None) or {})
     warnings += list(numbers.pop("warnings", []))
     name = os.path.splitext(os.path.basename(photo_path))[0]
     character.name = name

@@ -18,15 +18,18 @@ Fit (a small ``scipy.optimize.least_squares`` problem with a batched, hand-vecto
 1. Initial global orientation from the torso frame of the world landmarks, limb swings from their bone
    directions (rest bone → landmark direction, down each chain), the translation from the 2D–3D correspondences
    by linear least squares.
-2. Joint refinement of root rotation + translation, 16 body joints and 5 phenotypes (gender, muscle, weight,
-   height, proportions; age stays adult) against: the 2D landmarks through the camera (visibility-weighted,
-   robust soft-L1), the metric 3D landmarks relative to the hip centre (bone directions and lengths, which carry
-   depth, twist from the hand and foot points, and the person's height), and weak priors.
+2. Joint refinement of root rotation + translation, 14 joint groups (spine and neck rotations spread over their
+   bones) and 2 phenotypes (height, proportions; age stays adult) against: the 2D landmarks through the camera
+   (visibility-weighted, robust soft-L1), the metric 3D landmarks relative to the hip centre (25 bone directions,
+   which carry depth and the twist from the hand and foot points, plus one overall length ratio for the person's
+   size), and priors
+   (rotations towards the rest pose, knees and elbows kept close to hinges, phenotypes towards average).
    Model points are Anny's own COCO keypoint regressor (+ heels and toes) and finger joints for the hands; the
    regressor is pushed through skinning exactly (``kp_k = Σ_j A_j P_kj``, P linear in the blend-shape
    coefficients), so no mesh is skinned inside the optimiser.
-3. Build from the silhouette: a 1-D search over the ``weight`` phenotype (then ``muscle``) maximising the
-   silhouette IoU with the mask, model pixels outside the mask counting double (clothes only add).
+3. Build from the silhouette: a coordinate search over ``gender``, ``weight`` and ``muscle`` (grid, then refined
+   around the best) maximising the silhouette IoU with the mask, model pixels outside the mask counting
+   ``OUTSIDE_PENALTY`` times (clothes only add).
 
 Numbers (``BodyFit.numbers``): ``reproj_px`` / ``reproj_pct`` (visibility-weighted mean 2D error, % of the person's
 height in the mask), ``silhouette_iou`` (body vs mask), ``visibility`` (mean, count ≥ 0.5, names of low ones).
@@ -74,7 +77,10 @@ POSE_GROUPS = (
     ("upperleg.L", ("upperleg01.L",)), ("lowerleg.L", ("lowerleg01.L",)), ("foot.L", ("foot.L",)),
     ("upperleg.R", ("upperleg01.R",)), ("lowerleg.R", ("lowerleg01.R",)), ("foot.R", ("foot.R",)),
 )
-FIT_PHENOTYPES = ("gender", "height", "proportions")  # weight and muscle come from the silhouette
+# Landmarks fit height and proportions only: BlazePose's hip landmarks sit wider than Anny's COCO hips, which drags
+# a landmark-fitted gender to "female" for everyone. Gender, weight and muscle come from the silhouette instead.
+FIT_PHENOTYPES = ("height", "proportions")
+SILHOUETTE_SEARCH = (("gender", (0.1, 0.5, 0.9)), ("weight", (0.1, 0.3, 0.5, 0.7, 0.9)), ("muscle", (0.2, 0.5, 0.8)))
 
 # 3D "bones" between landmarks: (from, to); their vectors (length and direction) are matched.
 BONES3D = ((23, 24), (11, 12), (23, 11), (24, 12), (11, 13), (13, 15), (12, 14), (14, 16), (23, 25), (25, 27),
@@ -206,8 +212,6 @@ def downscale_mask(mask, H, W):
     mh, mw = mask.shape
     if (mh, mw) == (H, W):
         return mask.astype(bool)
-    ys = (np.arange(H) + 0.5) * mh / H
-    xs = (np.arange(W) + 0.5) * mw / W
     # sample a 2×2 pattern of points inside each target pixel
     acc = np.zeros((H, W))
     for dy in (-0.25, 0.25):
@@ -215,7 +219,6 @@ def downscale_mask(mask, H, W):
             yy = np.clip(((np.arange(H) + 0.5 + dy) * mh / H).astype(np.int64), 0, mh - 1)
             xx = np.clip(((np.arange(W) + 0.5 + dx) * mw / W).astype(np.int64), 0, mw - 1)
             acc += mask[yy][:, xx]
-    del ys, xs
     return acc >= 2
 
 
@@ -463,6 +466,21 @@ class _Problem:
         self.hip_l, self.hip_r = pos[23], pos[24]
         J = len(names)
         self.J = J
+        # hinge joints (knees, elbows): rotation off the flexion axis is penalised extra
+        heads0 = fm.rest(fm.model.blendshape_coefficients(self.shape0[None]))[0][0]
+        gnames = [g[0] for g in POSE_GROUPS]
+        self.hinge = np.zeros((len(POSE_GROUPS), 3, 3))   # projector off the hinge axis, per group
+        for g, gname in enumerate(gnames):
+            if gname.startswith("lowerleg"):
+                axis = np.array([1.0, 0.0, 0.0])
+            elif gname.startswith("lowerarm"):
+                side = gname.split(".")[1]
+                upper = heads0[names.index(f"lowerarm01.{side}")] - heads0[names.index(f"upperarm01.{side}")]
+                axis = np.cross(upper, [0.0, 0.0, 1.0])
+                axis /= np.linalg.norm(axis)
+            else:
+                continue
+            self.hinge[g] = np.eye(3) - np.outer(axis, axis)
 
     def unpack(self, X):
         """X: B×n → rotmats B×J×3×3, trans B×3, shapes B×6."""
@@ -503,7 +521,10 @@ class _Problem:
         scale = np.log(np.sum(wl * len_m, axis=1) / max(np.sum(wl * len_w), 1e-9))
         r3d = np.concatenate([r3d, 0.3 * scale[:, None]], axis=1)
         aa = X[:, 3:self.n_pose]
-        rprior = aa
+        Bn = len(X)
+        g_aa = aa.reshape(Bn, -1, 3)
+        off_axis = np.einsum("gab,ngb->nga", self.hinge, g_aa).reshape(Bn, -1)
+        rprior = np.concatenate([aa, weights.get("hinge", 3.0) * off_axis], axis=1)
         sprior = X[:, self.n_pose + 3:] - 0.5
         return np.concatenate([weights["2d"] * r2d, weights["3d"] * r3d,
                                weights["pose"] * rprior, weights["shape"] * sprior], axis=1)
@@ -512,7 +533,7 @@ class _Problem:
 def _initial_pose(prob, world_ours, shape0):
     """Root rotation and limb swings from the world landmarks (a good start for the optimiser)."""
     fm, model = prob.fm, prob.model
-    X = np.zeros(prob.n)
+    X = np.zeros(prob.n)  # root, groups, translation, phenotypes
     X[prob.n_pose + 3:] = shape0[prob.shape_idx]
     pts0, _ = prob.evaluate(X[None])
     pts0 = pts0[0]
@@ -589,7 +610,7 @@ def _shape_from_silhouette(fm, shape, rotmats, trans, mask_small, cam_small, fac
     names = fm.model.phenotype_names
     best_shape = shape.copy()
     best = _mask_score(fm, best_shape, rotmats, trans, mask_small, cam_small, faces)[0]
-    for name, grid in (("weight", (0.1, 0.3, 0.5, 0.7, 0.9)), ("muscle", (0.2, 0.5, 0.8))):
+    for name, grid in SILHOUETTE_SEARCH:
         i = names.index(name)
         for cand in grid:
             s = best_shape.copy()
@@ -642,7 +663,8 @@ def fit_body(person, model=None, options=None, progress=None, cancel=None):
     X[prob.n_pose:prob.n_pose + 3] = _solve_translation(prob, X)
     report(0.15, "Fitting the body")
 
-    weights = {"2d": 1.0, "3d": float(options.get("weight_3d", 0.5)), "pose": 0.01, "shape": 0.05}
+    weights = {"2d": 1.0, "3d": float(options.get("weight_3d", 1.0)), "pose": float(options.get("pose_prior", 0.1)),
+               "shape": 0.05, "hinge": float(options.get("hinge", 3.0))}
     lb = np.full(prob.n, -np.inf)
     ub = np.full(prob.n, np.inf)
     lb[prob.n_pose + 3:] = 0.0

@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import CancelledError
 from . import builtin_fit, builtin_surface, builtin_texture
 
 WARN_REPROJ_PCT = 3.0
@@ -52,6 +51,16 @@ class BuiltinReconstruction:
     model: object
     numbers: dict = field(default_factory=dict)
     texture: object = None
+
+
+RIGID_BONES = ("finger", "metacarpal", "toe", "eye")
+
+
+def rigid_features(model):
+    """Vertices of small features (fingers, toes, eyes) by their dominant bone: moved as blocks by the surface."""
+    names = np.array([n.split(".")[0] for n in model.joint_names])
+    dominant = names[np.asarray(model.weights).argmax(axis=1)]
+    return np.any([np.char.startswith(dominant.astype(str), b) for b in RIGID_BONES], axis=0)
 
 
 def _stage(progress, lo, hi):
@@ -84,7 +93,7 @@ def reconstruct_builtin(photo, person, options=None, progress=None):
     mask = np.asarray(person.mask, dtype=bool)
     if options.get("shape_surface", True):
         surf = builtin_surface.shape_surface(fit.verts, fit.faces, mask, fit.camera, options.get("surface"),
-                                             progress=_stage(progress, 0.45, 0.8))
+                                             progress=_stage(progress, 0.45, 0.8), rigid=rigid_features(model))
         verts, surf_numbers = surf.verts, surf.numbers
     else:
         verts, surf_numbers = fit.verts.copy(), {}

@@ -34,8 +34,11 @@ WORK_SIDE = 640          # long side of the working raster
 ROUNDS = 4
 RIM_COS = 0.45           # |n · view| below this: a rim candidate
 MAX_OFFSET_FRAC = 0.25   # largest outward march, fraction of the person's height in pixels
-SMOOTH = 4.0             # Laplacian weight against the rim constraints
+SMOOTH = 1.0             # Laplacian weight against the rim constraints
 ANCHOR = 1e-3            # weak pull of unconstrained vertices to zero displacement
+RIGID_STIFFNESS = 25.0   # edge weight inside ``rigid`` regions
+RIGID_CONSTRAINED = True  # rigid regions still follow the silhouette (stiffly)
+UNFOLD_ITERATIONS = 10   # relaxation passes over folded faces
 DEPTH_RATIO = 0.6        # depth growth of front/back per unit of lateral growth of the rim
 
 
@@ -57,8 +60,8 @@ def vertex_normals(verts, faces):
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
 
-def laplacian(faces, n):
-    """Graph Laplacian (uniform weights) of the mesh's edges, sparse n×n."""
+def laplacian(faces, n, stiffness=None):
+    """Graph Laplacian of the mesh's edges, sparse n×n: uniform weights, or max(stiffness_i, stiffness_j)."""
     import scipy.sparse as sp
 
     f = np.asarray(faces, dtype=np.int64)
@@ -66,6 +69,10 @@ def laplacian(faces, n):
     j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
     A = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
     A.data[:] = 1.0
+    if stiffness is not None:
+        A = A.tocoo()
+        k = np.asarray(stiffness, dtype=np.float64)
+        A = sp.csr_matrix((np.maximum(k[A.row], k[A.col]), (A.row, A.col)), shape=(n, n))
     deg = np.asarray(A.sum(axis=1)).ravel()
     return sp.diags(deg) - A
 
@@ -138,8 +145,43 @@ def _solve(L, n, idx, targets, weight=1.0):
     return lu.solve(b)
 
 
-def shape_surface(verts, faces, mask, camera, options=None, progress=None, cancel=None):
-    """Deform ``verts`` (camera frame, see builtin_fit) so their silhouette matches ``mask`` (photo resolution)."""
+def _face_normals(v, f):
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-15)
+
+
+def _unfold(verts0, V, faces, L, iterations=UNFOLD_ITERATIONS):
+    """Relax the displacement around faces that folded over (normal reversed against the body's): each vertex of a
+    folded face takes the mean displacement of its neighbours, a few times. Returns (verts, faces fixed)."""
+    import scipy.sparse as sp
+
+    n0 = _face_normals(verts0, faces)
+    A = sp.diags(L.diagonal()) - L                      # weighted adjacency
+    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1e-12)
+    D = V - verts0
+    first = None
+    for _ in range(iterations):
+        bad = np.einsum("fc,fc->f", n0, _face_normals(verts0 + D, faces)) < 0
+        if first is None:
+            first = int(bad.sum())
+        if not bad.any():
+            break
+        idx = np.unique(faces[bad])
+        grow = np.zeros(len(V), bool)
+        grow[idx] = True
+        grow = grow | (np.asarray(A @ grow.astype(np.float64)).ravel() > 0)   # one ring around them too
+        mean = (A @ D) / deg[:, None]
+        D[grow] = mean[grow]
+    return verts0 + D, first or 0
+
+
+def shape_surface(verts, faces, mask, camera, options=None, progress=None, cancel=None, rigid=None):
+    """Deform ``verts`` (camera frame, see builtin_fit) so their silhouette matches ``mask`` (photo resolution).
+
+    ``rigid`` (V bool, optional): small features (fingers, toes, eyes) that should move as a block with their
+    surroundings: they get no silhouette constraints and stiff edges (``RIGID_STIFFNESS``), so their small
+    triangles never fold.
+    """
     t0 = time.perf_counter()
     options = dict(options or {})
     verts0 = np.asarray(verts, dtype=np.float64)
@@ -156,7 +198,8 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
     person_px = float(rows[-1] - rows[0] + 1) if len(rows) else float(H)
     max_px = max(4, int(MAX_OFFSET_FRAC * person_px))
     n = len(verts0)
-    L = laplacian(faces, n)
+    rigid = np.zeros(n, bool) if rigid is None else np.asarray(rigid, dtype=bool)
+    L = laplacian(faces, n, np.where(rigid, RIGID_STIFFNESS, 1.0))
     V = verts0.copy()
     iou_before = None
     rounds = int(options.get("rounds", ROUNDS))
@@ -168,6 +211,9 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
             progress(r / (rounds + 1), "Shaping the clothed surface")
         N = vertex_normals(V, faces)
         idx, n2, offset, uv, z, sil = _rim_targets(V, N, faces, m, cam, max_px)
+        if not RIGID_CONSTRAINED:
+            free = ~rigid[idx]
+            idx, n2, offset = idx[free], n2[free], offset[free]
         if iou_before is None:
             iou_before = iou(sil, m)
         last_rim = idx
@@ -190,12 +236,13 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
     if last_rim is not None and len(last_rim) and depth_ratio > 0:
         view0 = -verts0 / np.maximum(np.linalg.norm(verts0, axis=1, keepdims=True), 1e-12)
         cosv = np.einsum("vc,vc->v", N0, view0)
-        rim = np.nonzero(np.abs(cosv) < RIM_COS)[0]
+        rim = np.nonzero((np.abs(cosv) < RIM_COS) & ~rigid)[0]
         growth = np.einsum("vc,vc->v", lateral[rim], N0[rim])
         E = _solve(L, n, rim, growth[:, None])[:, 0]
         # along the view axis (camera z): front vertices towards the camera, back ones away
         dz = depth_ratio * E * cosv
         V = V + view0 * dz[:, None]
+    V, n_unfolded = _unfold(verts0, V, faces, L)
     if progress is not None:
         progress(rounds / (rounds + 1), "Shaping the clothed surface")
     uv, z = project(V, cam)
@@ -206,6 +253,7 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
         "surface_iou_after": iou(fid >= 0, m),
         "max_displacement_m": float(np.linalg.norm(disp, axis=1).max()),
         "mean_displacement_m": float(np.linalg.norm(disp, axis=1).mean()),
+        "folded_faces_relaxed": n_unfolded,
         "surface_seconds": time.perf_counter() - t0,
         "work_size": (W, H),
     }

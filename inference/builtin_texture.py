@@ -30,7 +30,7 @@ from .builtin_surface import laplacian, vertex_normals
 
 MAX_RASTER = 2048       # long side of the visibility raster
 DEPTH_TOL = 0.012       # metres behind the z-buffer's front surface still counted as seen
-ERODE_FRAC = 0.004      # mask erosion, fraction of the person's height (at least 2 px)
+ERODE_FRAC = 0.006      # mask erosion, fraction of the person's height (at least 2 px)
 COS_SEEN = 0.12         # n·view below this: not seen
 COS_FULL = 0.35         # n·view above this: full confidence in the photo colour
 MIRROR_RADIUS = 0.06    # metres: the mirror image must land this close to a seen vertex

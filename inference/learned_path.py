@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import CancelledError, InputError
 from . import surface as surface_mod
 from .hmr import HMR, hmr_input, smpl_to_pifu
 from .pifu import PIFu, pifu_input, person_box
@@ -28,6 +28,11 @@ FLIP = np.diag([1.0, -1.0, -1.0])  # SPIN camera frame ↔ y-up, z-towards-camer
 
 def _noop(fraction, stage):
     pass
+
+
+def _check(cancel):
+    if cancel is not None and cancel():
+        raise CancelledError()
 
 
 @dataclass
@@ -122,6 +127,9 @@ def reconstruct(photo, models_dir, smpl_model, *, mask=None, resolution=256, sta
     """Run the learned path on ``photo`` (inference.photo.Photo) and return a LearnedResult.
 
     ``smpl_model``: a rigging.smpl.SMPLModel (the user's SMPL file, loaded). ``mask`` overrides the photo's.
+    ``cancel``: a callable returning True to stop (e.g. ``threading.Event().is_set``) → CancelledError.
+    ``paths``: optional {model key: file} overriding files of ``models_dir``.
+    The character carries vertex colours (no UVs yet: remeshing, UVs and baking are shared stages).
     """
     from ..rigging.character import Character, default_tails
     from ..rigging.unpose import unpose
@@ -142,14 +150,17 @@ def reconstruct(photo, models_dir, smpl_model, *, mask=None, resolution=256, sta
     report(0.02, "Estimating pose and shape (HMR)")
     himg, _ = hmr_input(photo.rgb, mask, box)
     pred = hmr.predict(himg)
+    _check(cancel)
     report(0.06, "Encoding the photo (PIFu)")
     pimg, _, _ = pifu_input(photo.rgb, mask, box)
     pifu.encode(pimg)
-    stats["encode_s"] = time.perf_counter() - t0
+    pifu.release_encoders()
+    stats.update(pifu.timings)
 
     report(0.1, "Reconstructing the clothed surface")
     surf = surface_mod.extract_surface(pifu.occupancy, resolution, start,
                                        progress=lambda f, s: report(0.1 + 0.5 * f, s), cancel=cancel)
+    _check(cancel)
     report(0.6, "Colouring the surface")
     t = time.perf_counter()
     surf.colours = pifu.colour(surf.vertices)
@@ -170,6 +181,7 @@ def reconstruct(photo, models_dir, smpl_model, *, mask=None, resolution=256, sta
     world = sim.inverse(surf.vertices)
     stats["alignment_scale"] = sim.scale
 
+    _check(cancel)
     report(0.7, "Rigging and un-posing")
     rig = unpose(smpl_model, betas, rotmats, None, world, surf.faces, rest_pose=rest_pose,
                  progress=lambda f, s: report(0.7 + 0.3 * f, s))

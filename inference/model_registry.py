@@ -122,6 +122,9 @@ SPECS = {s.key: s for s in LEARNED_MODELS}
 def session_options(threads=0):
     import onnxruntime as ort
 
+    fn = getattr(ort, "disable_telemetry_events", None)  # Windows builds only send any; off everywhere
+    if fn is not None:
+        fn()
     opts = ort.SessionOptions()
     opts.log_severity_level = 3
     opts.intra_op_num_threads = int(threads or 0)

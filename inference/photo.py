@@ -106,4 +106,8 @@ def load_photo(path):
         mask = m >= 128
         source = "file"
 
-    return Photo(path, rgb.astype(np.float32) / 255.0, mask, source)
+    del img  # a 48 MP photo: free the decoded image before the float copy
+    out = rgb.astype(np.float32)
+    del rgb
+    out *= np.float32(1.0 / 255.0)  # in place: one float copy of a huge photo, not two
+    return Photo(path, out, mask, source)

@@ -15,7 +15,7 @@ from . import model_registry as registry
 
 PIFU_SIZE = 512
 CROP_HEIGHT_FACTOR = 1.138  # PIFu's crop tool: square side / person height
-DEFAULT_CHUNK = 32768
+DEFAULT_CHUNK = 16384  # points per query run: ~0.4 GB of activations in the geometry MLP
 
 
 @dataclass(frozen=True)
@@ -96,19 +96,33 @@ class PIFu:
         self.geometry_features = None
         self.colour_features = None
         self.points_evaluated = 0
+        self.timings = {}
 
     def encode(self, image):
         """Run the image filters on a (1, 3, 512, 512) input from ``pifu_input``."""
+        import time
+
         image = np.ascontiguousarray(image, np.float32)
+        if "pifu_geometry_filter" not in self.sessions:
+            raise RuntimeError("PIFu encoders were released")
+        t = time.perf_counter()
         out = registry.run_checked(self.sessions["pifu_geometry_filter"], {"image": image},
                                    "PIFu geometry (image encoder)")
         self.geometry_features = out["features"]
+        self.timings["geometry_encode_s"] = time.perf_counter() - t
         if "pifu_colour_filter" in self.sessions:
+            t = time.perf_counter()
             out = registry.run_checked(self.sessions["pifu_colour_filter"],
                                        {"image": image, "geometry_features": self.geometry_features},
                                        "PIFu colour (image encoder)")
             self.colour_features = out["features"]
+            self.timings["colour_encode_s"] = time.perf_counter() - t
         return self
+
+    def release_encoders(self):
+        """Drop the image-filter sessions (and their memory arenas) once the features are computed."""
+        for k in ("pifu_geometry_filter", "pifu_colour_filter"):
+            self.sessions.pop(k, None)
 
     def _query(self, key, features, points, out_name, what, channels):
         pts = np.asarray(points, np.float32).reshape(-1, 3)

@@ -80,7 +80,10 @@ def _latin1_encode(text, encoding="latin1"):
 
 
 def _allowed_globals():
-    from numpy.core import multiarray
+    try:  # numpy ≥ 2 (numpy.core is a deprecated alias there)
+        from numpy._core import multiarray
+    except ImportError:
+        from numpy.core import multiarray
 
     allowed = {
         ("chumpy.ch", "Ch"): _ChumpyArray,
@@ -269,5 +272,7 @@ class SMPLModel(BodyModel):
 
     def forward_axis_angle(self, betas, pose, translation=None):
         """``pose``: …×72 (or …×24×3) axis-angle as HMR/SPIN output it."""
-        aa = np.asarray(pose, dtype=np.float64).reshape(np.shape(pose)[:-1] + (-1, 3)) if np.shape(pose)[-1] != 3 else pose
+        aa = np.asarray(pose, dtype=np.float64)
+        if aa.shape[-1] == 3 * N_JOINTS:
+            aa = aa.reshape(aa.shape[:-1] + (N_JOINTS, 3))
         return self.forward(betas, skinning.rodrigues(aa), translation)

@@ -23,7 +23,11 @@ from ..errors import InputError
 from . import skinning
 from .weights import SkinWeights, transfer_weights
 
-_ARM_WORDS = {"left": ("left_shoulder", "left_elbow"), "right": ("right_shoulder", "right_elbow")}
+# (shoulder, elbow) joint names per arm: SMPL's, then MakeHuman/MPFB2's (Anny)
+_ARM_WORDS = (
+    {"left": ("left_shoulder", "left_elbow"), "right": ("right_shoulder", "right_elbow")},
+    {"left": ("upperarm01.l", "lowerarm01.l"), "right": ("upperarm01.r", "lowerarm01.r")},
+)
 
 
 def _rotation_between(a, b):
@@ -41,16 +45,17 @@ def _rotation_between(a, b):
 
 
 def arm_joints(model):
-    """{'left': (shoulder, elbow), 'right': (…)} joint indices: ``model.arm_joints`` or SMPL-style names."""
+    """{'left': (shoulder, elbow), 'right': (…)} joint indices: ``model.arm_joints``, else known joint names
+    (SMPL's, MakeHuman/MPFB2's)."""
     arms = getattr(model, "arm_joints", None)
     if arms:
         return arms
     names = [n.lower() for n in model.joint_names]
-    try:
-        return {side: (names.index(s), names.index(e)) for side, (s, e) in _ARM_WORDS.items()}
-    except ValueError:
-        raise InputError(f"The body model '{model.name}' does not say where its arms are; "
-                         "an A-pose or T-pose rest cannot be built (use rest_pose='zero').") from None
+    for words in _ARM_WORDS:
+        if all(s in names and e in names for s, e in words.values()):
+            return {side: (names.index(s), names.index(e)) for side, (s, e) in words.items()}
+    raise InputError(f"The body model '{model.name}' does not say where its arms are; "
+                     "an A-pose or T-pose rest cannot be built (use rest_pose='zero').")
 
 
 def rest_pose_rotations(model, shape=None, rest_pose="A", arm_angle_deg=45.0):

@@ -2,7 +2,7 @@
 
 Steps (all vectorised; loops run over joints or smoothing iterations, never over vertices):
 1. Correspondence: for every clothed vertex, the closest point on the body surface (exact point–triangle
-   distance over the k faces whose centroids are nearest, from a cKDTree), as a face index and
+   distance over the faces owning the k nearest surface samples, from a cKDTree), as a face index and
    barycentric coordinates. The same correspondence carries any other per-body-vertex quantity (e.g.
    SMPL's pose-dependent offsets, see ``unpose.py``).
 2. Weights = barycentric blend of that face's three vertex weight rows.
@@ -14,9 +14,9 @@ Steps (all vectorised; loops run over joints or smoothing iterations, never over
    m1 ≥ m2 ≥ …, the dominant subtree keeps (m1 − m2)/m1 of its weight and the rest moves onto that joint.
    So a skirt hem between the legs (left and right hip about equal) collapses onto the pelvis, a hem at
    the side weighted to one thigh stays on that leg's chain (thigh + pelvis, never the other leg), hair
-   keeps head + neck, and the result varies continuously along the hem. The far weights blend in with distance: factor f = smoothstep((dist − near) / (far − near)), weights =
-   (1−f)·near_weights + f·chain_weights, so vertices within ``near`` of the body are untouched and those
-   beyond ``far`` lie on a single chain.
+   keeps head + neck, and the result varies continuously along the hem. The far weights blend in with
+   distance: factor f = smoothstep((dist − near) / (far − near)), weights = (1−f)·near + f·chain, so
+   vertices within ``near`` of the body are untouched and those beyond ``far`` lie on a single chain.
 5. Pruning to at most ``max_influences`` (4) largest weights, renormalised to sum 1.
 """
 
@@ -164,12 +164,28 @@ def neighbour_mean_operator(faces, n_verts):
     return scipy.sparse.diags((1.0 / deg).astype(np.float32)) @ A
 
 
-def smooth(values, operator, iterations=10, strength=0.5):
-    """``iterations`` explicit Laplacian steps: x ← (1−λ)x + λ·M x."""
-    x = values
+def smooth(values, operator, iterations=10, strength=0.5, sparse_above=32, drop=1e-5):
+    """``iterations`` explicit Laplacian steps: x ← (1−λ)x + λ·M x.
+
+    With many columns (a rig of a hundred bones, each vertex touched by a handful) the values are kept as
+    a sparse matrix, entries below ``drop`` discarded after each step (then the rows are renormalised to
+    their former sums), which is several times faster than dense columns.
+    """
+    if values.shape[1] <= sparse_above:
+        x = values
+        for _ in range(iterations):
+            x = (1 - strength) * x + strength * (operator @ x)
+        return x
+    sums = values.sum(axis=1)
+    x = scipy.sparse.csr_matrix(values)
+    op = scipy.sparse.csr_matrix(operator)
     for _ in range(iterations):
-        x = (1 - strength) * x + strength * (operator @ x)
-    return x
+        x = (1 - strength) * x + strength * (op @ x)
+        x.data[x.data < drop] = 0
+        x.eliminate_zeros()
+    out = x.toarray()
+    scale = sums / np.maximum(out.sum(axis=1), 1e-30)
+    return (out * scale[:, None]).astype(values.dtype)
 
 
 def tree_tables(parents):
@@ -284,10 +300,7 @@ def transfer_weights(body_verts, body_faces, body_weights, parents, verts, faces
     active = np.flatnonzero(tables[0][:, body_weights.max(axis=0) > 0].any(axis=1))
     w = corr.interpolate(body_faces, body_weights[:, active].astype(np.float32))
     if iterations and faces is not None and len(faces):
-        M = neighbour_mean_operator(faces, len(verts))
-        w = smooth(w, M, iterations, strength)
-    else:
-        M = None
+        w = smooth(w, neighbour_mean_operator(faces, len(verts)), iterations, strength)
     progress(0.7, "Keeping loose parts on one bone chain")
     t = np.clip((corr.distance - near) / max(far - near, 1e-9), 0, 1)
     f = t * t * (3 - 2 * t)

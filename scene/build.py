@@ -20,6 +20,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..rigging.character import default_tails
+from . import material
 
 C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # body (Y up) → Blender (Z up)
 PHOTO_POSE = "Photo Pose"
@@ -143,7 +144,7 @@ def _build_mesh(character, name):
     if hasattr(me, "shade_smooth"):
         me.shade_smooth()
     if character.loop_uvs is not None:
-        uv = me.uv_layers.new(name="UVMap")
+        uv = me.uv_layers.new(name=material.UV_MAP_NAME)
         uv.data.foreach_set("uv", np.asarray(character.loop_uvs, dtype=np.float32).ravel())
     if character.vertex_colors is not None:
         attr = me.color_attributes.new(name="Col", type="FLOAT_COLOR", domain="POINT")
@@ -185,31 +186,11 @@ def _fill_vertex_groups(mesh_obj, character):
 
 
 def _material(character, name):
-    mat = bpy.data.materials.new(name)
-    if mat.node_tree is None:  # Blender 4.5 (5.0 always has a node tree; use_nodes is deprecated there)
-        mat.use_nodes = True
-    tree = mat.node_tree
-    bsdf = next((n for n in tree.nodes if n.type == "BSDF_PRINCIPLED"), None)
-    if bsdf is None:
-        bsdf = tree.nodes.new("ShaderNodeBsdfPrincipled")
-        out = next((n for n in tree.nodes if n.type == "OUTPUT_MATERIAL"), None) or tree.nodes.new("ShaderNodeOutputMaterial")
-        tree.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    if character.texture is not None:
-        tex = np.asarray(character.texture)
-        h, w = tex.shape[:2]
-        img = bpy.data.images.new(f"{name} Texture", w, h, alpha=True)
-        img.pixels.foreach_set((tex[::-1].astype(np.float32) / 255.0).ravel())  # Blender rows run bottom-up
-        img.pack()
-        node = tree.nodes.new("ShaderNodeTexImage")
-        node.image = img
-        node.location = (-400, 200)
-        tree.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
-    elif character.vertex_colors is not None:
-        node = tree.nodes.new("ShaderNodeVertexColor")
-        node.layer_name = "Col"
-        node.location = (-400, 200)
-        tree.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
-    return mat
+    """The character's material (``scene/material.py``): the packed texture through the UV map, else the
+    vertex colours, else a plain Principled BSDF."""
+    image = material.image_from_array(f"{name} Texture", character.texture) if character.texture is not None else None
+    layer = "Col" if character.vertex_colors is not None else None
+    return material.build_material(name, image=image, uv_map=material.UV_MAP_NAME, vertex_color_layer=layer)
 
 
 # --- the photo pose action ------------------------------------------------------------------------
@@ -299,6 +280,10 @@ def show_photo_pose(arm_obj, on=True):
     if track is None:
         return False
     track.mute = not on
+    # NlaTrack.mute's RNA update does not rebuild the depsgraph relations, and with the track muted when
+    # they were built the pose is then not re-evaluated after the animation (seen as a stale, random
+    # result). Re-assigning the (empty) active action runs AnimData's dependency update, which does.
+    ad.action = None
     return True
 
 

@@ -255,7 +255,9 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
 
     The sampler returns sRGB colours in [0, 1], (N, 3), or (N, 4) with alpha. It is called in chunks of at
     most ``chunk`` texels; positions and normals are barycentric on the mesh (normals from the vertex
-    normals, renormalised). Returns a ``BakeResult``.
+    normals, renormalised). ``verts`` may be any placement of the same topology — e.g. the mesh posed as
+    in the photo, so the sampler can project positions straight into the photo — the UVs only depend on
+    the faces. Returns a ``BakeResult``.
     """
     if texels is None:
         texels = rasterize(loop_uvs, size, progress)

@@ -54,9 +54,8 @@ def vertex_normals(verts, faces):
     """Area-weighted vertex normals (V, 3), unit length (zero for isolated vertices)."""
     tri = verts[faces]
     fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # length = 2 * area
-    vn = np.zeros_like(verts, dtype=np.float64)
-    for k in range(3):
-        np.add.at(vn, faces[:, k], fn)
+    idx = np.asarray(faces).reshape(-1)
+    vn = np.stack([np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=len(verts)) for c in range(3)], 1)
     n = np.linalg.norm(vn, axis=1, keepdims=True)
     return vn / np.maximum(n, 1e-30)
 

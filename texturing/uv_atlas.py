@@ -4,14 +4,22 @@ xatlas cuts the mesh into charts and splits vertices along the seams; its ``vmap
 vertex each new one came from. We keep the mesh as it is (original vertices, so topology and skin weights
 are untouched) and return the UVs per face corner, (F, 3, 2), which is how Blender stores them (per loop).
 
-Speed: with default options xatlas spends almost all its time parametrising a few very large charts (its
-cost grows faster than linearly with chart size: ~0.8 s for 10 k faces, ~8 s for 40 k on one core). Capping
-the chart area at 1/128 of the surface (``max_chart_area_fraction``) gives ~240 charts on a 40 k-face body
-and takes ~1.3 s. Packing uses a padding of ``padding_texels`` (xatlas then leaves at least twice that
+Speed (measured on this 2-core machine, 40 k-face body from marching cubes + decimation): xatlas with
+default options takes 6-9 s, almost all of it growing and parametrising charts; its cost grows faster than
+linearly with the size of the pieces it works on (~0.8 s for 10 k faces, ~8 s for 40 k). Two measures bring
+it to ~1.3 s CPU (~0.8 s wall, as xatlas works on separate meshes in parallel threads):
+- the mesh is cut into spatially compact parts of at most ``max_part_faces`` faces (recursive median cuts
+  along the longest axis), each added to the atlas as its own mesh (the cuts become chart seams);
+- the chart area is capped at ``max_chart_area_fraction`` (1/96) of the surface: ~175 charts.
+The trade against texel use (fraction of the square texture covered by triangles, at a 4 px gutter at
+2048²): cap 1/128 → 0.43, 1/96 → 0.46, 1/64 → 0.50 at almost twice the time.
+
+Packing uses a padding of ``padding_texels`` (2, or 1 above 2048²; xatlas then leaves at least twice that
 between charts) at an atlas side chosen so that this is ``2 * gutter_px`` texels of the final
 ``texture_size``: a ``gutter_px`` gutter fits around every chart before a neighbour's gutter starts.
 xatlas only approximates the requested side, so the charts are repacked (``add_uv_mesh``: packing only,
-~0.07 s) until the side is within 10 % below the target. The packing resolution is about a quarter to a
+~0.07 s) until the side is within 15 % below the target (or, failing that, repacked with one more texel
+of padding, which always fits). The packing resolution is about a quarter to a
 third of the texture size, which keeps packing cheap.
 
 The atlas keeps xatlas's aspect ratio inside the unit square (the longer side spans [0, 1]), so texels are
@@ -36,7 +44,7 @@ _PACK_OVERSHOOT = 1.4
 class UVAtlas:
     loop_uvs: np.ndarray        # (F, 3, 2) float32, per face corner, UV origin bottom-left
     chart_of_face: np.ndarray   # (F,) int32 chart index of every face
-    chart_count: int
+    chart_count: int            # UV islands (faces joined through shared UV vertices)
     utilization: float          # fraction of the unit UV square covered by charts (xatlas's packing count)
     atlas_size: tuple           # (width, height) of xatlas's packed atlas, in its own texels
     texture_size: int           # the texture size the padding was chosen for
@@ -73,8 +81,8 @@ def _split_faces(centroids, max_part_faces):
     return done
 
 
-def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fraction=1 / 128,
-                padding_texels=2, rotate_charts=True, max_part_faces=12000, progress=None):
+def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fraction=1 / 96,
+                padding_texels=None, rotate_charts=True, max_part_faces=6000, progress=None):
     """Charts + packing for a triangle mesh. Returns a ``UVAtlas`` (per-corner UVs on the original faces)."""
     import xatlas
 
@@ -95,14 +103,16 @@ def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fra
     if max_chart_area_fraction:
         co.max_chart_area = float(area * max_chart_area_fraction)
 
+    if padding_texels is None:  # big textures: 1 texel at half the side keeps packing as cheap as at 2048
+        padding_texels = 2 if texture_size <= 2048 else 1
     # xatlas leaves at least 2 * padding (+1) of its texels between charts. Pick the packed atlas side S so
     # that 2 * padding texels of it are 2 * gutter_px texels of the final texture: S = padding * R / gutter.
     target_side = padding_texels * texture_size / float(gutter_px)
 
-    def pack_options(resolution):
+    def pack_options(resolution, padding=padding_texels):
         po = xatlas.PackOptions()
         po.resolution = max(int(round(resolution)), 16)
-        po.padding = int(padding_texels)
+        po.padding = int(padding)
         po.bilinear = False  # our gutter fill replaces xatlas's bilinear border
         po.rotate_charts = bool(rotate_charts)
         return po
@@ -129,23 +139,44 @@ def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fra
         base += len(vm_i)
     vmapping, uvs = np.concatenate(vmapping), np.concatenate(uvs)
     side = max(atlas.width, atlas.height)
-    chart_count = int(atlas.chart_count)
     utilization = float(atlas.utilization) * atlas.width * atlas.height
     # repack the charts (cheap: the charts are kept, only packing reruns) until the side is just right
-    for _ in range(4):
-        if atlas.atlas_count == 1 and 0.9 * target_side <= side <= target_side:
-            break
-        resolution *= 0.98 * target_side / side
+    def repack(resolution, padding):
         re = xatlas.Atlas()
         re.add_uv_mesh(uvs.astype(np.float32), out_idx.astype(np.uint32))
-        re.generate(xatlas.ChartOptions(), pack_options(resolution))
-        vm2, idx2, uv2 = re.get_mesh(0)
-        new_side = max(re.width, re.height)
-        if re.atlas_count == 1 and (new_side <= target_side or new_side < side):
+        re.generate(xatlas.ChartOptions(), pack_options(resolution, padding))
+        return re
+
+    def better(new_side, old_side):  # prefer sides that fit the target, the larger the better
+        if new_side <= target_side:
+            return old_side > target_side or new_side > old_side
+        return old_side > target_side and new_side < old_side
+
+    tried_res, tried_side = resolution, side
+    side_res = resolution  # the packing resolution that gave the accepted side
+    for _ in range(6):
+        if atlas.atlas_count == 1 and 0.85 * target_side <= side <= target_side:
+            break
+        # the side grows about linearly with the requested resolution: aim from the last attempt
+        tried_res *= (0.96 if tried_side > target_side else 0.99) * target_side / tried_side
+        re = repack(tried_res, padding_texels)
+        tried_side = max(re.width, re.height)
+        if re.atlas_count == 1 and better(tried_side, side):
+            vm2, idx2, uv2 = re.get_mesh(0)
             vmapping, out_idx = vmapping[vm2.astype(np.int64)], idx2.astype(np.int64)
             uvs = uv2.astype(np.float64) * (re.width, re.height)
-            side, atlas = new_side, re
+            side, atlas, side_res = tried_side, re, tried_res
             utilization = float(re.utilization) * re.width * re.height
+    for _ in range(3):  # still too big: more padding at the same packing resolution until the gap is enough
+        if side <= padding_texels * texture_size / float(gutter_px):
+            break
+        padding_texels += 1
+        re = repack(side_res, padding_texels)
+        vm2, idx2, uv2 = re.get_mesh(0)
+        vmapping, out_idx = vmapping[vm2.astype(np.int64)], idx2.astype(np.int64)
+        uvs = uv2.astype(np.float64) * (re.width, re.height)
+        side, atlas = max(re.width, re.height), re
+        utilization = float(re.utilization) * re.width * re.height
     if atlas.atlas_count != 1:
         raise InputError("The UV atlas did not fit in one texture; try a larger texture size.")
     if progress is not None:
@@ -164,7 +195,7 @@ def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fra
     loop_uvs = uvs[out_idx].astype(np.float32)
     charts = _chart_components(len(faces), out_idx)
     util = utilization / float(side * side)
-    result = UVAtlas(loop_uvs=loop_uvs, chart_of_face=charts, chart_count=chart_count,
+    result = UVAtlas(loop_uvs=loop_uvs, chart_of_face=charts, chart_count=int(charts.max()) + 1,
                      utilization=util, atlas_size=(int(atlas.width), int(atlas.height)),
                      texture_size=int(texture_size), chart_separation_px=2 * padding_texels * texture_size / side,
                      seconds=time.perf_counter() - t0)

@@ -43,7 +43,7 @@ def main(argv=None):
     ap.add_argument("--resolution", type=int, default=256)
     ap.add_argument("--start", type=int, default=32)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--chunk", type=int, default=32768)
+    ap.add_argument("--chunk", type=int, default=None, help="points per query run (runner default)")
     a = ap.parse_args(argv)
     _package()
     from character_from_photo.inference import surface
@@ -60,18 +60,23 @@ def main(argv=None):
     body = S.slim_body()
     rng = np.random.default_rng(0)
     image = rng.uniform(-1, 1, (1, 3, 512, 512)).astype(np.float32)
-    pifu = PIFu(a.models, threads=a.threads, chunk=a.chunk)
+    pifu = PIFu(a.models, threads=a.threads, **({"chunk": a.chunk} if a.chunk else {}))
     pifu.encode(image)  # warm-up (first run allocates)
-    t = time.perf_counter()
     pifu.encode(image)
-    encode_s = time.perf_counter() - t
+    c = time.process_time()
+    pifu.sessions["pifu_geometry_filter"].run(None, {"image": image})  # the geometry encoder alone
+    encode_cpu = time.process_time() - c
+    encode_s = pifu.timings["geometry_encode_s"]
+    colour_encode_s = pifu.timings["colour_encode_s"]
+    pifu.release_encoders()
 
     # bare query throughput, same session, same chunking
     probe = rng.uniform(-1, 1, (131072, 3)).astype(np.float32)
     pifu.occupancy(probe[:4096])
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     pifu.occupancy(probe)
     throughput = len(probe) / (time.perf_counter() - t)
+    throughput_cpu = len(probe) / (time.process_time() - c)  # points per CPU-second
 
     net_time = 0.0
 
@@ -82,18 +87,21 @@ def main(argv=None):
         net_time += time.perf_counter() - t0
         return body.occupancy(points).astype(np.float32)
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     surf = surface.extract_surface(occupancy, a.resolution, a.start)
     geometry_s = time.perf_counter() - t
+    geometry_cpu = time.process_time() - c
     st = surf.stats
     verts = rng.uniform(-0.8, 0.8, (100000, 3)).astype(np.float32)
     pifu.colour(verts[:4096])
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     pifu.colour(verts)
     colour_s = time.perf_counter() - t
+    colour_cpu = time.process_time() - c
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
     n = st["points_evaluated"]
+    print(f"chunk {pifu.chunk} points")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}, threads {a.threads}")
     print(f"resolution {a.resolution}^3 from {a.start}^3: {n} points evaluated = "
           f"{100 * st['fraction_of_dense']:.2f}% of the dense {st['dense_points']} (target <= 1.5%)")
@@ -101,9 +109,14 @@ def main(argv=None):
     print(f"occupancy: PIFu query {net_time:.2f} s (points/throughput = {n / throughput:.2f} s, "
           f"ratio {net_time / (n / throughput):.2f}, target <= 1.2); "
           f"whole evaluation incl. analytic field + bookkeeping {st['total_s']:.2f} s")
-    print(f"image encoding {encode_s:.2f} s, marching cubes + clean-up {st['marching_cubes_s']:.2f} s")
+    print(f"image encoding: geometry {encode_s:.2f} s, colour {colour_encode_s:.2f} s; marching cubes + clean-up {st['marching_cubes_s']:.2f} s")
     print(f"geometry stage (encode + surface + mesh): {encode_s + geometry_s:.2f} s (target <= 5 s)")
     print(f"colour query, 100k vertices: {colour_s:.2f} s (target <= 3 s)")
+    k = max(a.threads, 1)
+    print(f"CPU time / {k} threads (the wall time an idle machine would show, when the shared one is busy): "
+          f"throughput {throughput_cpu * k:,.0f} points/s; geometry encode {encode_cpu / k:.2f} s; "
+          f"surface {geometry_cpu / k:.2f} s; geometry stage {(encode_cpu + geometry_cpu) / k:.2f} s; "
+          f"colour 100k {colour_cpu / k:.2f} s")
     print(f"mesh: {len(surf.vertices)} vertices, {len(surf.faces)} faces; peak RSS {peak_mb:.0f} MB")
 
 

@@ -3,8 +3,8 @@
 The oracle: Cycles bakes type EMIT from a colour attribute through an Emission shader, on the same mesh and
 UVs, into a float image (linear, no colour management), 16 samples per texel so its in-texel jitter averages
 to the texel centre. Tolerance: over texels whose 3x3 neighbourhood lies inside the UV triangles (edge
-texels depend on each rasteriser's edge rule), |ours - Cycles| in sRGB bytes has mean <= 0.6 and max <= 3
-(our image is quantised to bytes; Cycles' is float).
+texels depend on each rasteriser's edge rule), |ours - Cycles| in sRGB bytes has mean <= 0.5 and max <= 1.5
+(our image is quantised to bytes, Cycles' is float; measured: mean 0.25, max 0.87 on 4.5 and 5.0).
 """
 
 import importlib
@@ -71,16 +71,12 @@ def sphere_setup(addon, clean_scene):
     return v, f, atlas, obj
 
 
-def test_bake_matches_cycles_emit(addon, sphere_setup):
-    v, f, atlas, obj = sphere_setup
-    bake = _core(addon, "bake")
-    decimate = _core(addon, "decimate")
-    col = _colors(v)
-    ours = bake.bake_vertex_colors(atlas.loop_uvs, f, col, size=SIZE)
-
+def _cycles_emit_bake(obj, col, decimate):
+    """Cycles' EMIT bake of the sRGB vertex colours ``col`` (as a linear FLOAT_COLOR attribute) into a float
+    image; returns (sRGB in byte units (H, W, 3), filled mask (H, W)), row 0 = top."""
     me = obj.data
     attr = me.color_attributes.new(name="Col", type="FLOAT_COLOR", domain="POINT")
-    lin = np.concatenate([decimate.srgb_to_linear(col), np.ones((len(v), 1))], axis=1).astype(np.float32)
+    lin = np.concatenate([decimate.srgb_to_linear(col), np.ones((len(col), 1))], axis=1).astype(np.float32)
     attr.data.foreach_set("color", lin.ravel())
 
     mat = bpy.data.materials.new("EmitBake")
@@ -116,17 +112,41 @@ def test_bake_matches_cycles_emit(addon, sphere_setup):
 
     px = np.empty(SIZE * SIZE * 4, dtype=np.float32)
     target.pixels.foreach_get(px)
-    cyc_lin = px.reshape(SIZE, SIZE, 4)[::-1, :, :3]  # Blender rows run bottom-up
-    cyc = decimate.linear_to_srgb(cyc_lin) * 255.0
+    px = px.reshape(SIZE, SIZE, 4)[::-1]  # Blender rows run bottom-up
+    return decimate.linear_to_srgb(px[:, :, :3]) * 255.0, px[:, :, 3] > 0
+
+
+def _compare(ours, cyc, cyc_filled):
     interior = ndimage.binary_erosion(ours.coverage, structure=np.ones((3, 3), bool))
     assert interior.sum() > 0.2 * ours.coverage.sum()
-    # Cycles filled exactly the texels we call covered (up to the edge rule)
-    cyc_filled = np.abs(px.reshape(SIZE, SIZE, 4)[::-1, :, 3]) > 0
-    assert np.all(cyc_filled[interior])
-    diff = np.abs(ours.image[:, :, :3].astype(np.float64) - cyc)[interior]
-    print("cycles diff: mean %.3f max %.3f n %d" % (diff.mean(), diff.max(), interior.sum()))
-    assert diff.mean() <= 0.6, diff.mean()
-    assert diff.max() <= 3.0, diff.max()
+    assert np.all(cyc_filled[interior])  # Cycles filled the texels we call covered (up to the edge rule)
+    return np.abs(ours.image[:, :, :3].astype(np.float64) - cyc)[interior]
+
+
+def test_bake_matches_cycles_emit(addon, sphere_setup):
+    v, f, atlas, obj = sphere_setup
+    bake, decimate = _core(addon, "bake"), _core(addon, "decimate")
+    col = _colors(v)
+    ours = bake.bake_vertex_colors(atlas.loop_uvs, f, col, size=SIZE)
+    diff = _compare(ours, *_cycles_emit_bake(obj, col, decimate))
+    assert diff.mean() <= 0.5, diff.mean()
+    assert diff.max() <= 1.5, diff.max()
+
+
+def test_bake_interpolates_like_cycles_on_high_contrast(addon, clean_scene):
+    """Large triangles with black/white corners: interpolating in sRGB instead of linear light would be off
+    by tens of bytes mid-triangle; ours must agree with Cycles to about a byte."""
+    v, f = _icosphere(1)  # 80 faces
+    obj = _mesh_object(v, f, "Contrast")
+    atlas = _core(addon, "uv_atlas").build_atlas(v, f, texture_size=SIZE, gutter_px=2)
+    _material_mod(addon).set_uv_map(obj.data, atlas.loop_uvs)
+    rng = np.random.default_rng(7)
+    col = np.where(rng.random((len(v), 3)) < 0.5, 0.05, 0.95).astype(np.float32)
+    bake, decimate = _core(addon, "bake"), _core(addon, "decimate")
+    ours = bake.bake_vertex_colors(atlas.loop_uvs, f, col, size=SIZE)
+    diff = _compare(ours, *_cycles_emit_bake(obj, col, decimate))
+    assert diff.mean() <= 0.5, diff.mean()
+    assert np.percentile(diff, 99.9) <= 2.0, np.percentile(diff, 99.9)
 
 
 def test_material_image_packed_and_linked(addon, sphere_setup, tmp_path):

@@ -14,26 +14,61 @@ def _mod(addon, name):
     return importlib.import_module(f"{addon.__name__}.{name}")
 
 
-@pytest.fixture(scope="module")
-def character(addon, repo_root):
-    smpl = _mod(addon, "rigging.smpl")
+def _character_from(addon, model, beta, name, body_model):
+    """The body itself as the 'clothed' mesh: posed, rigged and un-posed to an A-pose by the core."""
     skinning = _mod(addon, "rigging.skinning")
     unpose = _mod(addon, "rigging.unpose")
     Character = _mod(addon, "rigging.character").Character
-    model = smpl.SMPLModel.load(synthetic_smpl.cached_smpl(repo_root / "build" / "test-fixtures")[0])
     rng = np.random.default_rng(21)
-    beta, R, t = rng.normal(0, 1, 10), skinning.rodrigues(rng.normal(0, 0.3, (24, 3))), np.array([0.1, 0.0, 0.5])
+    J = model.n_joints
+    R, t = skinning.rodrigues(rng.normal(0, 0.3, (J, 3))), np.array([0.1, 0.0, 0.5])
     posed = model.forward(beta, R, t)
     rig = unpose.unpose(model, beta, R, t, posed.verts, model.faces, rest_pose="A")
-    F = len(model.faces)
+    F, V = len(model.faces), len(posed.verts)
     ch = Character(
-        name="Synth", rest_verts=rig.rest_verts, faces=model.faces.astype(np.int32),
+        name=name, rest_verts=rig.rest_verts, faces=np.asarray(model.faces, dtype=np.int32),
         joint_names=list(model.joint_names), parents=np.asarray(model.parents), rest_joints=rig.rest_joints,
         skin_indices=rig.skin.indices, skin_weights=rig.skin.weights,
-        loop_uvs=rng.random((F, 3, 2)).astype(np.float32), vertex_colors=rng.random((6890, 3)).astype(np.float32),
+        loop_uvs=rng.random((F, 3, 2)).astype(np.float32), vertex_colors=rng.random((V, 3)).astype(np.float32),
         photo_pose=rig.photo_pose, photo_translation=rig.photo_translation,
-        metadata={"body_model": "smpl", "source": "synthetic", "version": 1})
+        metadata={"body_model": body_model, "source": "synthetic", "version": 1})
     return ch.validate()
+
+
+@pytest.fixture(scope="module")
+def character(addon, repo_root):
+    smpl = _mod(addon, "rigging.smpl")
+    model = smpl.SMPLModel.load(synthetic_smpl.cached_smpl(repo_root / "build" / "test-fixtures")[0])
+    return _character_from(addon, model, np.random.default_rng(2).normal(0, 1, 10), "Synth", "smpl")
+
+
+@pytest.fixture(scope="module")
+def anny_character(addon, repo_root):
+    if not (repo_root / "rigging" / "anny.py").exists() or not (repo_root / "assets" / "anny").is_dir():
+        pytest.skip("the Anny body model is not in this checkout")
+    anny = _mod(addon, "rigging.anny")
+    model = anny.load_anny()
+    return _character_from(addon, model, model.zero_shape(), "Anny", "anny")
+
+
+def test_anny_character_deforms_like_numpy(addon, clean_scene, anny_character):
+    build = _mod(addon, "scene.build")
+    ch = anny_character
+    arm, mesh = build.build_character(ch, bpy.context)
+    assert len(arm.data.bones) == len(ch.joint_names) and len(mesh.vertex_groups) == len(ch.joint_names)
+    rng = np.random.default_rng(8)
+    for pb, q in zip((arm.pose.bones[n] for n in ch.joint_names), _random_quat(rng, len(ch.joint_names))):
+        pb.rotation_quaternion = q.tolist()
+    dg = bpy.context.evaluated_depsgraph_get()
+    dg.update()
+    got = build.evaluated_vertices(mesh, dg)
+    Q, t = build.scene_pose_to_numpy(arm, ch.joint_names)
+    assert np.abs(got - _numpy_pose(addon, ch, Q, t)).max() < 1e-4
+    assert build.show_photo_pose(arm, True)
+    bpy.context.scene.frame_set(1)
+    dg.update()
+    got = build.evaluated_vertices(mesh, dg)
+    assert np.abs(got - _numpy_pose(addon, ch, ch.photo_pose, ch.photo_translation)).max() < 1e-4
 
 
 def _numpy_pose(addon, ch, Q, t):
@@ -78,8 +113,13 @@ def test_random_pose_matches_numpy_skinning(addon, clean_scene, character):
 
 
 def test_structure(addon, clean_scene, character):
+    import dataclasses
+
     build = _mod(addon, "scene.build")
-    arm, mesh = build.build_character(character, bpy.context, collection_name="My Character")
+    texture = np.zeros((4, 8, 4), np.uint8)
+    texture[0, 0] = [255, 0, 0, 255]  # top-left texel of the image
+    arm, mesh = build.build_character(dataclasses.replace(character, texture=texture), bpy.context,
+                                      collection_name="My Character")
     coll = bpy.data.collections["My Character"]
     assert set(coll.objects) == {arm, mesh} and coll.name in bpy.context.scene.collection.children
     assert mesh.parent is arm and arm.type == "ARMATURE"
@@ -121,7 +161,15 @@ def test_structure(addon, clean_scene, character):
     mesh.data.uv_layers["UVMap"].data.foreach_get("uv", uv)
     np.testing.assert_allclose(uv.reshape(-1, 3, 2), character.loop_uvs, atol=1e-7)
     assert len(mesh.data.materials) == 1 and mesh.data.materials[0] is not None
-    assert "Col" in mesh.data.color_attributes
+    col = np.empty(6890 * 4, dtype=np.float32)
+    mesh.data.color_attributes["Col"].data.foreach_get("color_srgb", col)
+    np.testing.assert_allclose(col.reshape(-1, 4)[:, :3], character.vertex_colors, atol=1e-3)  # stored linear
+    nodes = mesh.data.materials[0].node_tree.nodes
+    img = next(n.image for n in nodes if n.type == "TEX_IMAGE")
+    assert img.packed_file is not None and tuple(img.size) == (8, 4)
+    px = np.empty(8 * 4 * 4, dtype=np.float32)
+    img.pixels.foreach_get(px)
+    np.testing.assert_allclose(px.reshape(4, 8, 4)[3, 0], [1, 0, 0, 1])  # Blender rows run bottom-up
     # provenance
     assert json.loads(arm["charphoto_metadata"])["body_model"] == "smpl" and arm["charphoto_body_model"] == "smpl"
 

@@ -160,6 +160,8 @@ def test_sampler_bake_matches_field(sphere, baked):
     def sampler(pos, nrm, face):
         calls.append(len(pos))
         assert np.allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-6)
+        assert np.allclose(nrm, pos / np.linalg.norm(pos, axis=1, keepdims=True), atol=0.02)  # unit sphere
+        assert np.allclose(np.linalg.norm(pos, axis=1), 1.0, atol=0.01)
         return color_field(pos / np.linalg.norm(pos, axis=1, keepdims=True))
 
     progress = []
@@ -272,3 +274,37 @@ def test_sparse_weight_blend_merges_duplicates():
     assert i[0, 0] == 2 and set(i[0, 1:3]) == {5, 6} and i[0, 3] == 1
     full = np.array([0, 0.1, 0.57, 0, 0, 0.15, 0.15, 0])
     assert np.allclose(dense, full / full.sum(), atol=1e-6)
+
+
+def test_decimate_character_record(figure):
+    from character_from_photo.rigging.character import Character
+
+    v, f = figure
+    si, sw = _sparse4(_weight_field(v))
+    ch = Character(name="fig", rest_verts=v, faces=f.astype(np.int32), joint_names=[f"j{i}" for i in range(6)],
+                   parents=np.array([-1, 0, 1, 1, 0, 0]), rest_joints=JOINTS.copy(), skin_indices=si,
+                   skin_weights=sw, vertex_colors=color_field(v).astype(np.float32),
+                   loop_uvs=np.zeros((len(f), 3, 2), np.float32), metadata={"source": "test"})
+    out = decimate.decimate_character(ch, target_faces=10_000).validate()
+    assert abs(len(out.faces) - 10_000) <= 100 and out.loop_uvs is None and out.texture is None
+    assert out.vertex_colors.shape == (len(out.rest_verts), 3) and out.metadata["source"] == "test"
+    assert out.metadata["decimation"]["source_faces"] == len(f)
+    assert out.metadata["decimation"]["max_surface_distance"] < 0.01
+
+
+def test_texture_character_pipeline(figure):
+    from character_from_photo.rigging.character import Character
+    from character_from_photo.texturing import texture_character
+
+    v, f = figure
+    si, sw = _sparse4(_weight_field(v))
+    ch = Character(name="fig", rest_verts=v, faces=f.astype(np.int32), joint_names=[f"j{i}" for i in range(6)],
+                   parents=np.array([-1, 0, 1, 1, 0, 0]), rest_joints=JOINTS.copy(), skin_indices=si,
+                   skin_weights=sw, vertex_colors=color_field(v).astype(np.float32))
+    prog = []
+    out = texture_character(ch, texture_size=512, target_faces=8000, progress=lambda x, s: prog.append(x))
+    out.validate()
+    assert out.texture.shape == (512, 512, 4) and out.texture.dtype == np.uint8
+    assert prog[-1] == 1.0 and np.all(np.diff(prog) >= -1e-12)
+    err = _corner_errors(out.texture, out.loop_uvs, out.faces.astype(np.int64), color_field(out.rest_verts))
+    assert np.median(err) <= 2.0 and np.percentile(err, 99) <= 8.0

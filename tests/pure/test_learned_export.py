@@ -167,3 +167,25 @@ def test_export_command_reports_a_bad_checkpoint(nets, tmp_path):
     assert res.returncode == 2
     assert "'image_filter.conv1.weight' has shape (64, 2, 7, 7), expected (64, 3, 7, 7)" in res.stderr
     assert not (tmp_path / "out" / "pifu_geometry_filter.onnx").exists()
+
+
+def test_export_command_reads_spin_checkpoint_and_mean_params(nets, tmp_path):
+    """SPIN's file layout: {'model': state dict, 'optimizer': ...} plus smpl_mean_params.npz (pose as
+    144 6-D values, shape 10, cam 3); the exported regressor starts from those means."""
+    import hmr_net
+
+    pose, shape, cam = hmr_net.synthetic_mean_params(5)
+    np.savez(tmp_path / "smpl_mean_params.npz", pose=pose.astype(np.float64), shape=shape, cam=cam)
+    ref = E.randomise(hmr_net.HMR((pose, shape, cam)), 99).eval()
+    sd = {k: v for k, v in ref.state_dict().items() if not k.endswith("num_batches_tracked")}  # old PyTorch
+    torch.save({"model": sd, "optimizer": {"state": {}, "param_groups": [{"lr": 5e-5}]}}, tmp_path / "model_checkpoint.pt")
+    res = subprocess.run([sys.executable, str(TOOLS / "export_learned.py"), "--spin-checkpoint",
+                          str(tmp_path / "model_checkpoint.pt"), "--smpl-mean-params", str(tmp_path / "smpl_mean_params.npz"),
+                          "--only", "hmr", "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    assert res.returncode == 0, res.stderr
+    img = np.random.default_rng(14).standard_normal((1, 3, 224, 224)).astype(np.float32)
+    with torch.no_grad():
+        rot, betas, camera = (t.numpy()[0] for t in ref(torch.from_numpy(img)))
+    out = HMR(str(tmp_path / "out")).predict(img, validate=False)
+    assert _rel_err(out.rotmats, rot) < REL and _rel_err(out.betas, betas) < REL and _rel_err(out.camera, camera) < REL

@@ -14,7 +14,6 @@ import learned_standins as S  # noqa: E402  (tests/fixtures)
 import synthetic_smpl  # noqa: E402
 
 RES = 128
-FLIP = np.diag([1.0, -1.0, -1.0])
 
 
 @pytest.fixture(scope="module")
@@ -22,87 +21,9 @@ def model(repo_root):
     return smpl.SMPLModel.load(synthetic_smpl.cached_smpl(repo_root / "build" / "test-fixtures")[0])
 
 
-def _pose():
-    aa = np.zeros((24, 3))
-    aa[0] = (0.0, 0.35, 0.0)      # body turned a little
-    aa[16] = (0.0, 0.0, -0.9)     # left arm down
-    aa[17] = (0.0, 0.0, 0.8)      # right arm down
-    aa[18] = (0.0, -0.6, 0.0)     # left elbow bent
-    aa[4] = (0.4, 0.0, 0.0)       # left knee
-    aa[1] = (-0.3, 0.0, 0.1)      # left hip
-    return skinning.rodrigues(aa)
-
-
-def _capsules(model, posed):
-    """A capsule per bone of the posed body, radius the median distance of that bone's vertices."""
-    J = posed.joints
-    owner = np.argmax(model.weights, 1)
-    a, b, r = [], [], []
-    for j in range(1, 24):
-        p = model.parents[j]
-        va = posed.verts[owner == p]
-        if len(va) < 10:
-            continue
-        d = J[j] - J[p]
-        t = np.clip(((va - J[p]) @ d) / (d @ d), 0, 1)
-        rad = np.median(np.linalg.norm(va - J[p] - t[:, None] * d, axis=1))
-        a.append(J[p]), b.append(J[j]), r.append(rad)
-    for j in sorted(set(range(24)) - set(model.parents[1:])):  # leaves: head, hands, feet
-        vj = posed.verts[owner == j]
-        u = J[j] - J[model.parents[j]]
-        u /= np.linalg.norm(u)
-        proj = (vj - J[j]) @ u
-        rad = np.median(np.linalg.norm(vj - J[j] - proj[:, None] * u, axis=1))
-        a.append(J[j]), b.append(J[j] + u * max(proj.max() - rad, 0.0)), r.append(rad)
-    return np.array(a), np.array(b), np.array(r)
-
-
-class Scene:
-    pass
-
-
 @pytest.fixture(scope="module")
 def scene(model, tmp_path_factory):
-    sc = Scene()
-    rot_world = _pose()
-    betas = np.linspace(-0.5, 0.5, 10)
-    posed = model.forward(betas, rot_world)
-    a, b, r = _capsules(model, posed)
-    # true world → PIFu similarity: the body's projected height fills the crop as PIFu's crop tool does
-    lo = np.minimum(a, b).min(0) - r.max()
-    hi = np.maximum(a, b).max(0) + r.max()
-    ext_lo = np.minimum((a - r[:, None]).min(0), (b - r[:, None]).min(0))
-    ext_hi = np.maximum((a + r[:, None]).max(0), (b + r[:, None]).max(0))
-    sigma = (2 / 1.138) / (ext_hi[1] - ext_lo[1])
-    tau = -sigma * np.array([(ext_lo[0] + ext_hi[0]) / 2, (ext_lo[1] + ext_hi[1]) / 2, posed.verts[:, 2].mean()])
-    body = S.CapsuleBody(sigma * a + tau, sigma * b + tau, sigma * r, sharpness=60.0)
-    world_body = S.CapsuleBody(a, b, r)
-    # HMR's camera for that similarity (see learned_path: tau = s(F J0 - J0 + (tx, -ty, 0)) + z centring)
-    J0 = posed.joints[0]
-    s = sigma
-    tx = tau[0] / s
-    ty = -tau[1] / s - 2 * J0[1]
-    rot_cam = rot_world.copy()
-    rot_cam[0] = FLIP @ rot_world[0]
-    folder = tmp_path_factory.mktemp("standins")
-    S.standin_models_dir(str(folder), body, rotmat=rot_cam, betas=betas, camera=(s, tx, ty))
-    # the photo: mask = orthographic silhouette of the capsules (2-D capsules), box centred on it
-    H, W, side = 480, 360, 420.0
-    v, u = np.mgrid[0:H, 0:W]
-    x = (u + 0.5 - W / 2) / (side / 2)
-    y = -(v + 0.5 - H / 2) / (side / 2)
-    p2 = np.stack([x.ravel(), y.ravel()], 1)
-    inside = np.zeros(len(p2), bool)
-    for aa, bb, rr in zip(body.a[:, :2], body.b[:, :2], body.r):
-        d = bb - aa
-        t = np.clip(((p2 - aa) @ d) / max(d @ d, 1e-12), 0, 1)
-        inside |= np.linalg.norm(p2 - aa - t[:, None] * d, axis=1) <= rr
-    mask = inside.reshape(H, W)
-    rgb = np.dstack([0.2 + 0.6 * mask, 0.3 * np.ones_like(mask), 0.5 + 0.1 * mask]).astype(np.float32)
-    sc.photo = Photo("standin.png", rgb, mask, "alpha")
-    sc.folder, sc.body, sc.world_body, sc.sigma, sc.tau = str(folder), body, world_body, sigma, tau
-    sc.camera, sc.rot_cam, sc.betas, sc.rot_world = (s, tx, ty), rot_cam, betas, rot_world
-    return sc
+    return S.learned_scene(model, skinning.rodrigues, str(tmp_path_factory.mktemp("standins")), Photo)
 
 
 @pytest.fixture(scope="module")

@@ -101,3 +101,18 @@ def test_malicious_pickle_never_runs(tmp_path, how):
     with pytest.raises(ModelError, match="not loaded"):
         smpl.SMPLModel.load(path)
     assert not marker.exists()
+
+
+def test_convert_tool_writes_a_plain_npz(smpl_file, model, tmp_path, repo_root):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("convert_smpl", repo_root / "tools" / "convert_smpl.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    out = tool.convert(smpl_file[0], tmp_path / "smpl.npz")
+    with np.load(out, allow_pickle=False) as z:
+        assert {"v_template", "f", "weights", "posedirs", "shapedirs", "J_regressor", "kintree_table"} <= set(z.files)
+    R = skinning.rodrigues(np.random.default_rng(3).normal(0, 0.4, (24, 3)))
+    np.testing.assert_allclose(smpl.SMPLModel.load(out).forward(np.ones(10), R).verts,
+                               model.forward(np.ones(10), R).verts, atol=1e-12)
+    assert tool.main([str(tmp_path / "missing.pkl")]) == 1  # one clear line, no traceback

@@ -83,3 +83,25 @@ def test_relative_rotations_compose(model):
     joints_rest = model.forward(None, rest).joints
     G, posed_joints = skinning.forward_kinematics(Q, joints_rest, model.parents, [0.1, 0.2, 0.3])
     np.testing.assert_allclose(posed_joints, model.forward(None, R, [0.1, 0.2, 0.3]).joints, atol=1e-12)
+
+
+def test_anny_rest_poses_and_round_trip(repo_root):
+    if not (repo_root / "rigging" / "anny.py").exists() or not (repo_root / "assets" / "anny").is_dir():
+        pytest.skip("the Anny body model is not in this checkout")
+    from character_from_photo.rigging import anny
+
+    model = anny.load_anny()
+    shape = model.zero_shape()
+    arms = unpose.arm_joints(model)
+    for kind, drop in (("A", 45.0), ("T", 0.0)):
+        joints = model.forward(shape, unpose.rest_pose_rotations(model, shape, kind)).joints
+        for shoulder, elbow in arms.values():
+            d = joints[elbow] - joints[shoulder]
+            assert np.degrees(np.arctan2(-d[1], abs(d[0]))) == pytest.approx(drop, abs=1e-6)
+    rng = np.random.default_rng(2)
+    R = skinning.rodrigues(rng.normal(0, 0.2, (model.n_joints, 3)))
+    posed = model.forward(shape, R, [0, 0.1, 0])
+    rig = unpose.unpose(model, shape, R, [0, 0.1, 0], posed.verts, model.faces)
+    again = unpose.repose(rig.rest_verts, rig.skin.indices, rig.skin.weights, rig.rest_joints, model.parents,
+                          rig.photo_pose, rig.photo_translation, offsets=rig.pose_offsets)
+    assert np.abs(again - posed.verts).max() < 1e-4

@@ -1,0 +1,84 @@
+"""Put a core ``Character`` into the open scene: rig, textured mesh, photo camera, mocap — all or nothing.
+
+Whatever this adds is recorded; if any step fails, everything it added is removed again before the error
+goes on, so a failed Add leaves the user's file as it was.
+"""
+
+from dataclasses import dataclass
+
+import bpy
+
+from . import build, camera, material
+
+# The ID collections a character build can add to.
+_ID_KINDS = ("objects", "meshes", "armatures", "materials", "images", "actions", "cameras", "collections")
+
+
+@dataclass
+class CharacterObjects:
+    collection: object
+    armature: object
+    mesh: object
+    camera: object = None
+
+
+def _snapshot():
+    return {kind: set(getattr(bpy.data, kind)[:]) for kind in _ID_KINDS}
+
+
+def _remove_added(before):
+    # objects first (they hold the data), collections last
+    for kind in _ID_KINDS:
+        coll = getattr(bpy.data, kind)
+        for idb in [i for i in coll[:] if i not in before[kind]]:
+            try:
+                coll.remove(idb)
+            except (ReferenceError, RuntimeError):
+                pass
+
+
+def add_character_to_scene(character, context, photo_path=None, location=(0.0, 0.0, 0.0), photo_pose=False,
+                           mocap=()):
+    """Build ``character`` at ``location``; returns (CharacterObjects, warnings)."""
+    before = _snapshot()
+    warnings = []
+    try:
+        arm, mesh = build.build_character(character, context)
+        coll = arm.users_collection[0]
+        arm.location = location
+        cam = None
+        if character.camera is not None:
+            cam = camera.add_photo_camera(character.camera, coll, parent=arm, photo_path=photo_path)
+        if mocap:
+            from .mocap import apply_mocap
+
+            warnings += list(apply_mocap(arm, list(mocap), scene=context.scene))
+        if photo_pose:
+            build.show_photo_pose(arm, True)
+        for ob in context.view_layer.objects:
+            ob.select_set(False)
+        arm.select_set(True)
+        mesh.select_set(True)
+        context.view_layer.objects.active = arm
+        return CharacterObjects(coll, arm, mesh, cam), warnings
+    except BaseException:
+        _remove_added(before)
+        raise
+
+
+def texture_image(objs):
+    """The baked image of a built character, or None."""
+    mat = objs.mesh.active_material
+    if mat is None or mat.node_tree is None:
+        return None
+    node = next((n for n in mat.node_tree.nodes if n.type == "TEX_IMAGE" and n.image is not None), None)
+    return node.image if node else None
+
+
+def save_texture(objs, path):
+    """Save the character's texture as PNG at ``path``; returns the path, or None without a texture."""
+    img = texture_image(objs)
+    if img is None:
+        return None
+    material.save_texture_png(img, path)
+    return path

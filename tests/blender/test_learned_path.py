@@ -1,0 +1,44 @@
+"""The learned path end to end with stand-in models, built in Blender: Blender deforms the character
+exactly as our skinning says, and the photo pose brings back the aligned PIFu mesh."""
+
+import importlib
+
+import bpy
+import numpy as np
+import pytest
+
+pytest.importorskip("onnx")  # the stand-in models are written with onnx (development venv)
+import learned_standins as S  # noqa: E402
+import synthetic_smpl  # noqa: E402
+
+
+def _mod(addon, name):
+    return importlib.import_module(f"{addon.__name__}.{name}")
+
+
+@pytest.fixture(scope="module")
+def learned(addon, repo_root, tmp_path_factory):
+    smpl = _mod(addon, "rigging.smpl")
+    model = smpl.SMPLModel.load(synthetic_smpl.cached_smpl(repo_root / "build" / "test-fixtures")[0])
+    scene = S.learned_scene(model, _mod(addon, "rigging.skinning").rodrigues,
+                            str(tmp_path_factory.mktemp("standins")), _mod(addon, "inference.photo").Photo)
+    return _mod(addon, "inference.learned_path").reconstruct(scene.photo, scene.folder, model, resolution=64,
+                                                             name="Learned")
+
+
+def test_learned_character_deforms_in_blender_as_in_numpy(addon, clean_scene, learned):
+    build = _mod(addon, "scene.build")
+    unpose = _mod(addon, "rigging.unpose")
+    ch = learned.character
+    arm, mesh = build.build_character(ch, bpy.context)
+    build.pose_armature(arm, ch.joint_names, ch.photo_pose, ch.photo_translation)
+    dg = bpy.context.evaluated_depsgraph_get()
+    dg.update()
+    got = build.evaluated_vertices(mesh, dg)
+    ref = unpose.repose(ch.rest_verts, ch.skin_indices, ch.skin_weights.astype(np.float64), ch.rest_joints,
+                        ch.parents, ch.photo_pose, ch.photo_translation)
+    assert np.abs(got - build.to_blender(ref)).max() < 1e-4
+    # the photo pose brings back the aligned PIFu mesh, up to the SMPL pose offsets un-posing removed
+    off = np.abs(learned.rig.pose_offsets).max()
+    assert np.abs(got - build.to_blender(learned.world_verts)).max() < 3 * off + 1e-4
+    assert np.abs(got - build.to_blender(ch.rest_verts)).max() > 0.05  # the photo pose really moved it

@@ -1,0 +1,139 @@
+"""Built-in path, body fit (inference/builtin_fit.py).
+
+Oracles: analytic areas for the rasteriser; a known Anny pose/shape projected through a known camera (exact
+landmarks) for the optimiser; the rendered-photo fixture's ground truth (Blender render, Anny's COCO regressor on the
+true mesh projected with the true camera) for the fit on real BlazePose output.
+"""
+
+import numpy as np
+import pytest
+
+from character_from_photo.inference import builtin_fit as bf
+from character_from_photo.rigging import skinning
+from character_from_photo.rigging.anny import load_anny
+
+
+class _Person:
+    """A PersonResult-like record (the attributes fit_body reads)."""
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+def test_rasterize_matches_analytic_area_and_depth_order():
+    H = W = 200
+    # a square of side 100 px made of two triangles, in front of a bigger one at larger depth
+    uv = np.array([[50, 50], [150, 50], [150, 150], [50, 150], [0, 0], [200, 0], [0, 200]], float)
+    depth = np.array([1, 1, 1, 1, 2, 2, 2], float)
+    faces = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]])
+    fid, bary, z = bf.rasterize(uv, depth, faces, H, W)
+    square = np.isin(fid, [0, 1])
+    assert square.sum() == 100 * 100                      # pixel centres strictly inside the square
+    # the big triangle (pixel centres with x + y <= 200) shows wherever the square does not hide it
+    rr, cc = np.mgrid[0:H, 0:W]
+    xc, yc = cc + 0.5, rr + 0.5
+    in_big = (xc + yc) <= 200
+    in_sq = (xc > 50) & (xc < 150) & (yc > 50) & (yc < 150)
+    assert np.array_equal(fid == 2, in_big & ~in_sq)
+    assert np.allclose(z[square], 1.0) and np.allclose(bary.sum(-1)[fid >= 0], 1.0, atol=1e-5)
+    cover = bf.rasterize(uv, depth, faces, H, W, coverage_only=True)
+    assert np.array_equal(cover, fid >= 0)
+
+
+def _synthetic_person(model, seed):
+    rng = np.random.default_rng(seed)
+    shape = model.zero_shape()
+    names = list(model.joint_names)
+    aa = np.zeros((model.n_joints, 3))
+    for n, s in [("upperarm01.L", 0.4), ("upperarm01.R", 0.4), ("lowerarm01.L", 0.5), ("lowerarm01.R", 0.5),
+                 ("upperleg01.L", 0.25), ("upperleg01.R", 0.25), ("lowerleg01.L", 0.3), ("lowerleg01.R", 0.3)]:
+        aa[names.index(n)] = rng.normal(0, s, 3)
+    aa[0] = [0.0, rng.uniform(-0.5, 0.5), 0.0]
+    R = skinning.rodrigues(aa)
+    W, H = 768, 1024
+    cam = bf.default_camera(W, H)
+    posed = model.forward(shape, R, np.array([0.0, 0.0, -3.2]))
+    kp = model.keypoints(posed.verts, "all")
+    labels = list(model.keypoint_labels)
+    pts = np.zeros((33, 3))
+    for i, (kind, name) in bf.LANDMARK_MAP.items():
+        pts[i] = kp[labels.index(name)] if kind == "kp" else posed.joints[names.index(name)]
+    uv, _ = bf.project(pts, cam)
+    rel = pts - 0.5 * (pts[23] + pts[24])
+    world = np.stack([rel[:, 0], -rel[:, 1], -rel[:, 2]], 1)        # BlazePose axes: y down, z away
+    vis = np.ones(33)
+    vis[[0, 1, 2, 3, 4, 5, 6, 9, 10]] = 0.3                          # unmapped/low-trust face points
+    mask = bf.silhouette(posed.verts, model.faces, cam)
+    return _Person(landmarks2d=uv, visibility=vis, world=world, mask=mask, image_size=(W, H)), posed, cam
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fit_recovers_a_known_pose_from_exact_landmarks(seed):
+    model = load_anny()
+    person, posed, cam = _synthetic_person(model, seed)
+    fit = bf.fit_body(person, model)
+    hpx = bf.person_height_px(person.mask)
+    # the fitted COCO keypoints, projected with the fit's camera, land on the true ones
+    kp_true, _ = bf.project(model.keypoints(posed.verts), cam)
+    kp_fit, _ = bf.project(model.keypoints(fit.verts), fit.camera)
+    assert np.linalg.norm(kp_fit - kp_true, axis=1).mean() < 0.005 * hpx
+    # body silhouette from the fit's camera vs the true one (independent raster of the true mesh above)
+    assert bf.iou(bf.silhouette(fit.verts, fit.faces, fit.camera), person.mask) > 0.88
+    assert fit.numbers["reproj_pct"] < 0.5
+    assert fit.rotmats.shape == (model.n_joints, 3, 3)
+    assert np.allclose(fit.rotmats @ np.swapaxes(fit.rotmats, -1, -2), np.eye(3), atol=1e-9)
+    assert np.all((fit.shape >= 0) & (fit.shape <= 1))
+
+
+def test_fit_is_robust_to_invisible_landmarks():
+    model = load_anny()
+    person, posed, cam = _synthetic_person(model, 2)
+    # the right arm's landmarks are hidden and their positions garbage
+    hidden = [12, 14, 16, 18, 20, 22]
+    rng = np.random.default_rng(5)
+    person.landmarks2d = person.landmarks2d.copy()
+    person.landmarks2d[hidden] += rng.normal(0, 150, (len(hidden), 2))
+    person.visibility = person.visibility.copy()
+    person.visibility[hidden] = 0.01
+    fit = bf.fit_body(person, model)
+    kp_true, _ = bf.project(model.keypoints(posed.verts), cam)
+    kp_fit, _ = bf.project(model.keypoints(fit.verts), fit.camera)
+    hpx = bf.person_height_px(person.mask)
+    visible = [0, 1, 2, 3, 4, 5, 7, 9, 11, 12, 13, 14, 15, 16]       # COCO indices away from the right arm
+    assert np.linalg.norm(kp_fit - kp_true, axis=1)[visible].mean() < 0.01 * hpx
+    assert "right_wrist" in fit.numbers["visibility"]["low"]
+
+
+# ------------------------------------------------------------------------------------- rendered photos
+
+@pytest.fixture(scope="module")
+def fitted(rendered_photos):
+    from character_from_photo.inference.person import detect_person
+
+    model = load_anny()
+    out = []
+    for item in rendered_photos:
+        person = detect_person(item["photo"])
+        out.append((item, person, bf.fit_body(person, model)))
+    return out
+
+
+def test_fit_2d_joint_error_on_rendered_photos(fitted):
+    model = load_anny()
+    for item, person, fit in fitted:
+        kp, _ = bf.project(model.keypoints(fit.verts), fit.camera)
+        err = np.linalg.norm(kp - item["coco17"], axis=1).mean() / item["height_px"]
+        assert err <= 0.02, f"{item['name']}: mean 2D joint error {100 * err:.2f}% of height"
+        assert fit.numbers["reproj_pct"] < 2.0
+        assert 0.0 <= fit.numbers["silhouette_iou"] <= 1.0
+        assert fit.numbers["visibility"]["n_visible"] >= 25
+
+
+def test_fit_numbers_flag_a_poor_fit(fitted):
+    """Landmarks that disagree with the mask (a person stage gone wrong) show up in the numbers."""
+    model = load_anny()
+    item, person, good = fitted[0]
+    bad = _Person(landmarks2d=person.landmarks2d.copy(), visibility=person.visibility, world=person.world,
+                  mask=np.roll(person.mask, person.mask.shape[1] // 3, axis=1), image_size=person.image_size)
+    fit = bf.fit_body(bad, model)
+    assert fit.numbers["silhouette_iou"] < good.numbers["silhouette_iou"] - 0.3

@@ -1,0 +1,225 @@
+"""Built-in path end to end on the rendered-photo fixture (inference/builtin_path.py, builtin_surface.py,
+builtin_texture.py): photo → person stage → Anny fit → clothed surface → colours → bake → Character.
+
+Oracles are the fixture's ground truth (Blender render: photo, mask; the true posed mesh and camera) and
+computations independent of the code under test: silhouettes filled triangle by triangle with skimage's polygon
+scan-converter (no z-buffer, no shared raster code), point-to-surface distances with the rigging core's exact
+closest-point search, and a similarity alignment written here (Umeyama) for the one unobservable monocular scale.
+"""
+
+import numpy as np
+import pytest
+
+from character_from_photo.inference import builtin_fit as bf
+from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
+from character_from_photo.inference.person import detect_person
+from character_from_photo.inference.photo import load_photo
+from character_from_photo.rigging.weights import closest_points
+
+TIGHT = ("a_pose_average", "arms_raised_heavy")   # outfits without loose garments
+
+
+@pytest.fixture(scope="module")
+def recs(rendered_photos):
+    out = []
+    for item in rendered_photos:
+        photo = load_photo(item["photo"])
+        person = detect_person(photo)
+        out.append((item, photo, person, reconstruct_builtin(photo, person)))
+    return out
+
+
+def polygon_silhouette(verts, faces, camera, H, W):
+    """Union of the projected triangles, filled one by one by skimage (independent of builtin_fit.rasterize)."""
+    from skimage.draw import polygon
+
+    uv, _ = bf.project(verts, camera)
+    sil = np.zeros((H, W), bool)
+    tri = uv[faces]
+    # skimage samples pixel centres at integer coordinates: shift by half a pixel
+    for t in tri - 0.5:
+        rr, cc = polygon(t[:, 1], t[:, 0], shape=(H, W))
+        sil[rr, cc] = True
+    return sil
+
+
+def umeyama(src, dst):
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    a, b = src - mu_s, dst - mu_d
+    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+    R = U @ D @ Vt
+    s = np.trace(np.diag(S) @ D) / (a * a).sum(1).mean()
+    return lambda x: s * (x - mu_s) @ R.T + mu_d
+
+
+def aligned_chamfer(verts, faces, gt_verts, gt_faces, iters=30):
+    """Symmetric mean point-to-surface distance after a similarity ICP (scale, rotation, translation)."""
+    from scipy.spatial import cKDTree
+
+    A = verts - verts.mean(0)
+    A = A * np.sqrt(((gt_verts - gt_verts.mean(0)) ** 2).sum(1).mean() / (A ** 2).sum(1).mean()) + gt_verts.mean(0)
+    tb = cKDTree(gt_verts)
+    for _ in range(iters):
+        _, j = tb.query(A)
+        _, i = cKDTree(A).query(gt_verts)
+        A = umeyama(np.concatenate([A, A[i]]), np.concatenate([gt_verts[j], gt_verts]))(A)
+    d1 = closest_points(gt_verts, gt_faces, A).distance
+    d2 = closest_points(A, faces, gt_verts).distance
+    return 0.5 * (d1.mean() + d2.mean())
+
+
+def gt_in_camera_frame(item):
+    """The fixture's posed mesh in our camera frame (OpenCV camera axes → x right, y up, looking down -Z)."""
+    c = item["camera"]
+    X = item["verts"] @ np.asarray(c["R"]).T + np.asarray(c["t"])
+    return X * np.array([1.0, -1.0, -1.0])
+
+
+def render_colours(verts, faces, colour_fn, camera, H, W):
+    from character_from_photo.inference.builtin_surface import vertex_normals
+
+    uv, z = bf.project(verts, camera)
+    fid, bary, _ = bf.rasterize(uv, z, faces, H, W)
+    cov = fid >= 0
+    N = vertex_normals(verts, faces)
+    f = faces[fid[cov]]
+    b = bary[cov].astype(np.float64)
+    pos = np.einsum("nk,nkc->nc", b, verts[f])
+    nrm = np.einsum("nk,nkc->nc", b, N[f])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    img = np.zeros((H, W, 3))
+    img[cov] = colour_fn(pos, nrm, f, b)
+    return img, cov
+
+
+def test_silhouette_iou_from_the_estimated_camera(recs):
+    for item, photo, person, rec in recs:
+        H, W = item["mask"].shape
+        sil = polygon_silhouette(rec.verts, rec.faces, rec.camera, H, W)
+        iou = bf.iou(sil, item["mask"])
+        assert iou >= 0.93, f"{item['name']}: silhouette IoU {iou:.3f}"
+        # the surface stage improved on the bare body, and the reported number is honest
+        body = polygon_silhouette(rec.fit.verts, rec.faces, rec.camera, H, W)
+        assert iou > bf.iou(body, item["mask"]) + 0.02
+        assert abs(rec.numbers["silhouette_iou"] - bf.iou(sil, person.mask)) < 0.02
+
+
+def test_2d_joint_error(recs):
+    for item, photo, person, rec in recs:
+        kp, _ = bf.project(rec.model.keypoints(rec.fit.verts), rec.camera)
+        err = np.linalg.norm(kp - item["coco17"], axis=1).mean() / item["height_px"]
+        assert err <= 0.02, f"{item['name']}: {100 * err:.2f}% of height"
+
+
+def test_chamfer_to_ground_truth_for_tight_outfits(recs):
+    for item, photo, person, rec in recs:
+        if item["name"] not in TIGHT:
+            continue
+        nb = item["body_vertex_count"]
+        gt = gt_in_camera_frame(item)[:nb]
+        gt_faces = item["faces"][np.all(item["faces"] < nb, axis=1)]
+        d = aligned_chamfer(rec.verts, rec.faces, gt, gt_faces)
+        assert d <= 0.02, f"{item['name']}: Chamfer {100 * d:.2f} cm"
+
+
+def test_surface_is_clean(recs):
+    for item, photo, person, rec in recs:
+        f = rec.faces
+        assert np.array_equal(f, rec.fit.faces)         # same closed, manifold topology as the Anny body
+        edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        assert np.all(np.unique(edges, axis=0, return_counts=True)[1] == 2)
+        assert np.all(np.isfinite(rec.verts))
+
+        def normals(v):
+            n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+            return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-15)
+        flipped = np.einsum("fc,fc->f", normals(rec.fit.verts), normals(rec.verts)) < 0
+        assert flipped.mean() < 0.01, f"{item['name']}: {flipped.sum()} faces folded over"
+        le = lambda v: np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)  # noqa: E731
+        stretch = le(rec.verts) / le(rec.fit.verts)
+        assert np.percentile(stretch, 99) < 2.5 and stretch.max() < 15, f"{item['name']}: spiky surface"
+        # depth: loose parts get a rounded, not flat, cross-section (front and back both moved)
+        assert rec.numbers["max_displacement_m"] < 0.25
+
+
+def test_front_texture_psnr_and_no_background_bleed(recs):
+    for item, photo, person, rec in recs:
+        H, W = item["mask"].shape
+        img, cov = render_colours(rec.verts, rec.faces, lambda p, n, f, b: rec.sampler(p, n, None),
+                                  rec.camera, H, W)
+        sel = cov & item["mask"]
+        mse = np.mean((img[sel] - photo.rgb[sel]) ** 2)
+        psnr = 10 * np.log10(1.0 / mse)
+        assert psnr >= 25.0, f"{item['name']}: front PSNR {psnr:.1f} dB"
+        assert np.all(np.isfinite(rec.vertex_colors)) and rec.vertex_colors.min() >= 0 and rec.vertex_colors.max() <= 1
+
+
+def _turn(verts, centre, angle):
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return (verts - centre) @ R.T + centre
+
+
+def test_back_is_not_background(recs):
+    for item, photo, person, rec in recs:
+        H, W = item["mask"].shape
+        bg = photo.rgb[~item["mask"]]
+        back_verts = _turn(rec.verts, rec.fit.joints[0], np.pi)
+        img, cov = render_colours(back_verts, rec.faces,
+                                  lambda p, n, f, b: np.einsum("nk,nkc->nc", b, rec.vertex_colors[f]),
+                                  rec.camera, H, W)
+        assert cov.sum() > 0.5 * item["mask"].sum()
+        # nearest background colour (the background is a vertical gradient) of each back pixel
+        from scipy.spatial import cKDTree
+        d, _ = cKDTree(bg[:: max(1, len(bg) // 20000)]).query(img[cov])
+        like_bg = np.mean(d < 0.03)
+        assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the back looks like the background"
+
+
+def test_bake_fills_every_chart_and_keeps_the_front(recs):
+    """Through the shared UV + bake stage: every texel inside a chart gets a colour from the sampler, and the
+    front view rendered through the baked texture still matches the photo."""
+    from character_from_photo.texturing import bake, uv_atlas
+
+    item, photo, person, rec = recs[0]
+    atlas = uv_atlas.build_atlas(rec.verts, rec.faces, texture_size=1024)
+    loop_uvs = atlas.loop_uvs.astype(np.float64)
+    res = bake.bake_sampler(loop_uvs, rec.faces, rec.verts, rec.sampler, size=1024)
+    img = res.image
+    cov = res.coverage
+    assert cov.any()
+    assert np.all(img[cov, 3] == 255)
+    # every triangle big enough to hold texels has its centroid texel covered and coloured (no empty chart part)
+    e1, e2 = (loop_uvs[:, 1] - loop_uvs[:, 0]) * 1024, (loop_uvs[:, 2] - loop_uvs[:, 0]) * 1024
+    big = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 8.0
+    cen = loop_uvs[big].mean(axis=1)
+    cols = np.clip((cen[:, 0] * 1024).astype(int), 0, 1023)
+    rows = np.clip(((1 - cen[:, 1]) * 1024).astype(int), 0, 1023)
+    assert big.sum() > 1000 and cov[rows, cols].all()
+    assert not np.any(np.all(img[cov, :3] == 0, axis=1))       # nothing left at an empty (black) colour
+    # front view through the texture
+    H, W = item["mask"].shape
+
+    uv, z = bf.project(rec.verts, rec.camera)
+    fid, bary, _ = bf.rasterize(uv, z, rec.faces, H, W)
+    sel = (fid >= 0) & item["mask"]
+    tex_uv = np.einsum("nk,nkc->nc", bary[sel].astype(np.float64), loop_uvs[fid[sel]])
+    col = bake.sample_image(img[..., :3].astype(np.float64) / 255.0, tex_uv)
+    psnr = 10 * np.log10(1.0 / np.mean((col - photo.rgb[sel]) ** 2))
+    assert psnr >= 25.0, f"front PSNR through the baked texture {psnr:.1f} dB"
+
+
+def test_character_from_builtin(recs):
+    from character_from_photo.rigging.unpose import repose
+
+    item, photo, person, rec = recs[1]
+    char = character_from_builtin(photo, person, rec=rec)
+    char.validate()
+    assert char.n_verts == len(rec.verts) and char.vertex_colors.shape == (len(rec.verts), 3)
+    posed = repose(char.rest_verts, char.skin_indices, char.skin_weights.astype(np.float64), char.rest_joints,
+                   char.parents, char.photo_pose, char.photo_translation)
+    assert np.abs(posed - rec.verts).max() < 1e-4
+    # rest pose is upright: feet below the head
+    names = list(char.joint_names)
+    assert char.rest_joints[names.index("head"), 1] > char.rest_joints[names.index("foot.L"), 1] + 1.0
