@@ -8,6 +8,9 @@ env:
 test: env
 	tools/run_tests.sh
 
+demo: env
+	tools/demo.sh
+
 package: env
 	.venv/bin/python tools/package.py --platforms linux-x64
 

@@ -225,22 +225,24 @@ def downscale_mask(mask, H, W):
 # ---------------------------------------------------------------------------------------------- rotations
 
 def rotmat_to_aa(R):
-    """Axis-angle (…×3) of rotation matrices (…×3×3)."""
+    """Axis-angle (…×3) of rotation matrices (…×3×3), accurate up to and at a half turn."""
     R = np.asarray(R, dtype=np.float64)
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0)
-    ang = np.arccos(cos)
     v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
-    s = np.sin(ang)
-    out = np.where((s > 1e-6)[..., None], v * (ang / np.where(s > 1e-6, 2 * s, 1.0))[..., None], v / 2)
-    # near pi: use the diagonal
-    near = ang > np.pi - 1e-3
+    sin2 = np.linalg.norm(v, axis=-1)                    # 2 sin(angle)
+    cos = (np.trace(R, axis1=-2, axis2=-1) - 1) / 2
+    ang = np.arctan2(sin2 / 2, cos)
+    axis = v / np.maximum(sin2, 1e-300)[..., None]
+    # near a half turn the skew part vanishes: (R + Rᵀ)/2 - cos·I = (1 - cos) n nᵀ; its largest column, signed like v
+    near = cos < -0.9
     if np.any(near):
         Rn = R[near]
-        axis = np.sqrt(np.clip((np.diagonal(Rn, axis1=-2, axis2=-1) + 1) / 2, 0, None))
-        axis[:, 1] *= np.where(Rn[:, 0, 1] + Rn[:, 1, 0] < 0, -1, 1)
-        axis[:, 2] *= np.where(Rn[:, 0, 2] + Rn[:, 2, 0] < 0, -1, 1)
-        out[near] = axis / np.linalg.norm(axis, axis=-1, keepdims=True) * ang[near][:, None]
-    return out
+        B = 0.5 * (Rn + np.swapaxes(Rn, -1, -2)) - cos[near][:, None, None] * np.eye(3)
+        col = np.argmax(np.linalg.norm(B, axis=-2), axis=-1)
+        a = np.take_along_axis(B, col[:, None, None].repeat(3, axis=1), axis=2)[..., 0]
+        a /= np.linalg.norm(a, axis=-1, keepdims=True)
+        a *= np.where(np.einsum("nc,nc->n", a, v[near]) < 0, -1.0, 1.0)[:, None]
+        axis[near] = a
+    return np.where((sin2 < 1e-12)[..., None] & (cos > 0)[..., None], v / 2, axis * ang[..., None])
 
 
 def swing(a, b):
@@ -339,11 +341,12 @@ class _FitModel:
         bs_v, bs_s, delta = model._bs_vertex, model._bs_shape, model._bs_delta
         Kbs = len(model.blendshape_labels)
         self.P_bs = np.zeros((Kbs, npair, 3))
-        self.B = []
-        for a in range(3):
+        for a in range(3):   # transient sparse V×K matrices: only their product with M is kept
             B = sp.csr_matrix((delta[:, a], (bs_v, bs_s)), shape=(W.shape[0], Kbs))
             self.P_bs[:, :, a] = (M @ B).toarray().T
-            self.B.append(B)
+            del B
+        # the blend-shape entries are grouped by shape: ptr[k]:ptr[k+1] are shape k's (for rest_verts)
+        self.bs_ptr = np.searchsorted(bs_s, np.arange(Kbs + 1))
         self.newborn = np.asarray(model._bs_newborn, bool)
         self.W = sp.csr_matrix(W)
         self.K = int(self.is_kp.sum())
@@ -353,7 +356,15 @@ class _FitModel:
         """Rest vertices (V×3) for one coefficient vector (adult shapes: no newborn blend shapes)."""
         if np.any(coeff[self.newborn] != 0):
             return self.model.shaped_from_coeff(coeff) if hasattr(self.model, "shaped_from_coeff") else None
-        return self.model.template + np.stack([B @ coeff for B in self.B], axis=1)
+        model = self.model
+        cols = np.nonzero(coeff)[0]
+        start, count = self.bs_ptr[cols], np.diff(self.bs_ptr)[cols]
+        idx = np.repeat(start - np.concatenate([[0], np.cumsum(count)[:-1]]), count) + np.arange(count.sum())
+        w = coeff[model._bs_shape[idx]]
+        v = model._bs_vertex[idx]
+        V = len(model.template)
+        off = np.stack([np.bincount(v, weights=w * model._bs_delta[idx, a], minlength=V) for a in range(3)], axis=1)
+        return model.template + off
 
     def posed(self, shape, rotmats, trans):
         """(posed verts V×3, posed joints J×3, skinning transforms J×4×4) for one shape and pose."""

@@ -4,7 +4,8 @@ surface shaped to the silhouette → colours from the photo → (optionally) a r
 Entry points::
 
     rec = reconstruct_builtin(photo, person, options=None, progress=None)
-    char = character_from_builtin(photo, person, options=None, progress=None, rec=None)
+    char = character_from_builtin(rec, options=None, progress=None)
+    char = texturing.texture_character(char, sampler=rec.texture_sampler, sampler_verts=rec.texture_sampler_verts)
 
 ``photo``: an ``inference.photo.Photo`` (or a path); ``person``: ``inference.person.detect_person``'s result for it.
 ``rec`` is a :class:`BuiltinReconstruction`:
@@ -15,7 +16,9 @@ Entry points::
   ``rigging.unpose.unpose`` expect. Same topology as Anny's body mesh (a clean closed manifold).
 - ``vertex_colors`` (V×3 sRGB in [0, 1]) and ``sampler(positions, normals, face_index) -> (N, 3)``: the texel
   sampler ``texturing.bake.bake_sampler`` takes, for positions in the same frame as ``verts`` (bake on the posed
-  mesh; it ignores ``face_index``, so a decimated copy of the posed mesh works too).
+  mesh; it ignores ``face_index``, so a decimated copy of the posed mesh works too). ``texture_sampler`` /
+  ``texture_sampler_verts`` are the pair ``texturing.texture_character`` takes (the latter re-poses the decimated
+  rest-pose character into the photo pose).
 - ``fit`` (``builtin_fit.BodyFit``: shape, rotmats, translation, camera, body verts, joints), ``camera`` (dict:
   ``focal_px``, ``cx``, ``cy``, ``width``, ``height``; projection in ``builtin_fit.project``), ``model``.
 - ``numbers``: ``reproj_px``, ``reproj_pct`` (mean 2D landmark error, % of the person's height), ``silhouette_iou``
@@ -23,9 +26,9 @@ Entry points::
   (mean, n_visible, low: landmark names under 0.5), ``seen_fraction`` etc., timings, and ``warnings`` (list of
   sentences for the user when the fit looks poor).
 
-Options (dict, all optional): ``focal_px`` (default: 0.9 × the photo's long side), ``shape_surface`` (True),
-``texture`` (True), ``rest_pose`` ("A" or "T", for ``character_from_builtin``), ``surface`` / ``fit`` (dicts passed
-to ``builtin_surface.shape_surface`` / ``builtin_fit.fit_body``).
+Options (a dict or ``pipeline.Options``; every key optional): ``focal_px`` (default: 0.9 × the photo's long side),
+``shape_surface`` (True), ``texture`` (True), ``rest_pose`` ("A" or "T", for ``character_from_builtin``),
+``surface`` / ``fit`` (dicts passed to ``builtin_surface.shape_surface`` / ``builtin_fit.fit_body``).
 """
 
 import time
@@ -52,6 +55,33 @@ class BuiltinReconstruction:
     numbers: dict = field(default_factory=dict)
     texture: object = None
 
+    @property
+    def texture_sampler(self):
+        """``sampler(positions, normals, face_index)`` for ``texturing.texture_character``."""
+        return self.sampler
+
+    @property
+    def texture_sampler_verts(self):
+        """For ``texturing.texture_character``: the (decimated) character's vertices posed back into the photo pose,
+        i.e. the frame the sampler works in."""
+        from ..rigging.unpose import repose
+
+        def posed(ch):
+            return repose(ch.rest_verts, ch.skin_indices, np.asarray(ch.skin_weights, dtype=np.float64),
+                          ch.rest_joints, ch.parents, ch.photo_pose, ch.photo_translation)
+        return posed
+
+
+def _as_dict(options):
+    """Options as a dict: a dict, a dataclass (``pipeline.Options``) or None."""
+    import dataclasses
+
+    if options is None:
+        return {}
+    if dataclasses.is_dataclass(options):
+        return dataclasses.asdict(options)
+    return dict(options)
+
 
 RIGID_BONES = ("finger", "metacarpal", "toe", "eye")
 
@@ -61,6 +91,13 @@ def rigid_features(model):
     names = np.array([n.split(".")[0] for n in model.joint_names])
     dominant = names[np.asarray(model.weights).argmax(axis=1)]
     return np.any([np.char.startswith(dominant.astype(str), b) for b in RIGID_BONES], axis=0)
+
+
+def head_vertices(model):
+    """Vertices whose dominant bone is the head (or the eyes)."""
+    names = np.array([n.split(".")[0] for n in model.joint_names])
+    dominant = names[np.asarray(model.weights).argmax(axis=1)].astype(str)
+    return (dominant == "head") | (dominant == "eye")
 
 
 def _stage(progress, lo, hi):
@@ -81,7 +118,7 @@ def reconstruct_builtin(photo, person, options=None, progress=None):
     """Fit, shape and colour the built-in character for ``photo`` (see the module docstring)."""
     from ..rigging.anny import load_anny
 
-    options = dict(options or {})
+    options = _as_dict(options)
     t0 = time.perf_counter()
     photo = _photo_rgb(photo)
     model = options.get("model") or load_anny()
@@ -105,7 +142,8 @@ def reconstruct_builtin(photo, person, options=None, progress=None):
     if options.get("texture", True):
         R0 = fit.rotmats[0]
         tex = builtin_texture.texture_surface(verts, faces, photo.rgb, mask, fit.camera, body_axes=R0,
-                                              pelvis=fit.joints[0], progress=_stage(progress, 0.8, 1.0))
+                                              pelvis=fit.joints[0], no_mirror=head_vertices(model),
+                                              progress=_stage(progress, 0.8, 1.0))
         colours, sampler = tex.vertex_colors, tex.sampler
     t_tex = time.perf_counter()
     sil = builtin_fit.silhouette(verts, faces, fit.camera, scale=min(1.0, 1024 / max(mask.shape)))
@@ -132,27 +170,27 @@ def reconstruct_builtin(photo, person, options=None, progress=None):
                                  camera=fit.camera, model=model, numbers=numbers, texture=tex)
 
 
-def character_from_builtin(photo, person, options=None, progress=None, rec=None):
-    """A rigged, un-posed ``rigging.character.Character`` from the built-in reconstruction (vertex colours;
-    UVs and texture are the shared texturing stage's job: bake ``rec.sampler`` on ``rec.verts``)."""
+def character_from_builtin(rec, options=None, progress=None):
+    """A rigged ``rigging.character.Character`` in the rest pose (``options["rest_pose"]``: "A" default, or "T")
+    from a :class:`BuiltinReconstruction`: weights transferred from the fitted body, un-posed (``rigging.unpose``),
+    vertex colours kept. UVs and the texture are the shared texturing stage's job: ``texturing.texture_character(
+    char, sampler=rec.texture_sampler, sampler_verts=rec.texture_sampler_verts)``."""
     from ..rigging.character import Character
     from ..rigging.unpose import unpose
 
-    options = dict(options or {})
-    if rec is None:
-        rec = reconstruct_builtin(photo, person, options, progress=_stage(progress, 0.0, 0.7))
+    options = _as_dict(options)
     fit, model = rec.fit, rec.model
     rig = unpose(model, fit.shape, fit.rotmats, fit.translation, rec.verts, rec.faces,
-                 rest_pose=options.get("rest_pose", "A"), progress=_stage(progress, 0.7, 1.0))
+                 rest_pose=options.get("rest_pose") or "A", progress=_stage(progress, 0.0, 1.0))
     name = options.get("name") or "Character"
-    meta = {"path": "builtin", "body_model": "anny", "shape": {n: float(v) for n, v in
-                                                                 zip(model.phenotype_names, fit.shape)},
+    meta = {"path": "builtin", "body_model": "anny",
+            "shape": {n: float(v) for n, v in zip(model.phenotype_names, fit.shape)},
             "fit_numbers": {k: v for k, v in rec.numbers.items() if isinstance(v, (int, float, str))}}
-    char = Character(name=name, rest_verts=rig.rest_verts, faces=np.asarray(rec.faces, dtype=np.int32),
+    camera = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in rec.camera.items()}
+    return Character(name=name, rest_verts=rig.rest_verts, faces=np.asarray(rec.faces, dtype=np.int32),
                      joint_names=list(model.joint_names), parents=np.asarray(model.parents),
                      rest_joints=rig.rest_joints, skin_indices=rig.skin.indices.astype(np.int32),
                      skin_weights=rig.skin.weights.astype(np.float32),
                      vertex_colors=np.asarray(rec.vertex_colors, dtype=np.float32),
                      photo_pose=rig.photo_pose, photo_translation=rig.photo_translation,
-                     camera={k: v for k, v in rec.camera.items()}, metadata=meta)
-    return char
+                     camera=camera, metadata=meta)

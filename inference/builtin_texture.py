@@ -4,13 +4,15 @@ occluded part by a plausible fill — as per-vertex colours and as a per-texel s
 Front: the mesh is rasterised from the photo camera (z-buffer, ``builtin_fit.rasterize``, at the photo's
 resolution up to ``MAX_RASTER``); a surface point is *seen* when it faces the camera, lies on the z-buffer's front
 surface (within ``DEPTH_TOL`` of the depth there) and projects inside the person mask eroded by ``ERODE_FRAC`` of
-the person's height (so no background colour bleeds in at the outline). Seen points take the photo's colour
-(bilinear); the confidence fades out towards grazing angles.
+the person's height (so no background colour bleeds in at the outline). Near the outline (``BG_BAND_FRAC``), a sample
+whose colour matches the nearest pixel outside the mask is background the mask let in, and is not used. Seen
+points take the photo's colour (bilinear); the confidence fades out towards grazing angles.
 
 Back and occluded parts: each unseen vertex is mirrored through the body's coronal plane (the plane through the
 pelvis spanned by the body's up and left-right axes, from the fitted root orientation); it takes the colour of the
 nearest seen vertex to its mirror image when there is one close enough (``MIRROR_RADIUS``), so the back of the
-shirt continues the shirt and the back of the trousers the trousers. Whatever is still uncoloured (inner sides,
+shirt continues the shirt and the back of the trousers the trousers (not for ``no_mirror`` vertices: the back of
+the head is propagated from the hair and skin around it rather than given the face). Whatever is still uncoloured (inner sides,
 soles, a mirror image that lands on nothing seen) is filled by harmonic interpolation over the mesh graph from
 the coloured vertices (one sparse solve), so no vertex stays untextured. Grazing-angle vertices blend the photo
 with the fill by their confidence.
@@ -33,6 +35,8 @@ DEPTH_TOL = 0.012       # metres behind the z-buffer's front surface still count
 ERODE_FRAC = 0.006      # mask erosion, fraction of the person's height (at least 2 px)
 COS_SEEN = 0.12         # n·view below this: not seen
 COS_FULL = 0.35         # n·view above this: full confidence in the photo colour
+BG_BAND_FRAC = 0.03      # within this fraction of the person's height from the mask's outline…
+BG_TOL = 0.08            # …a sample this close to the nearest background colour is treated as background
 MIRROR_RADIUS = 0.06    # metres: the mirror image must land this close to a seen vertex
 
 
@@ -63,8 +67,8 @@ def _nearest(img, xy):
 class _Visibility:
     """The photo camera's z-buffer and the eroded mask, for seen-tests of arbitrary surface points."""
 
-    def __init__(self, verts, faces, mask, camera):
-        from scipy.ndimage import binary_erosion
+    def __init__(self, verts, faces, mask, camera, photo=None):
+        from scipy.ndimage import binary_erosion, distance_transform_edt
 
         Hp, Wp = mask.shape
         s = min(1.0, MAX_RASTER / max(Hp, Wp))
@@ -80,6 +84,16 @@ class _Visibility:
         self.mask = binary_erosion(mask, iterations=k) if mask.any() else mask
         if not self.mask.any():
             self.mask = mask
+        # near the outline, a sample that looks like the background right outside the mask is background that
+        # the person mask let in (between the legs, under the arms): the nearest outside pixel of every pixel
+        self.photo = photo
+        self.band = BG_BAND_FRAC * hpx
+        if photo is not None and mask.any() and (~mask).any():
+            dist, (ri, ci) = distance_transform_edt(mask, return_indices=True)
+            self.edge_dist = dist.astype(np.float32)
+            self.bg_colour = photo[ri, ci].astype(np.float32)
+        else:
+            self.edge_dist = None
 
     def confidence(self, points, normals):
         """(uv photo px, confidence in [0, 1]) of points with unit normals (camera frame)."""
@@ -91,6 +105,15 @@ class _Visibility:
         in_mask, inside2 = _nearest(self.mask, uv)
         conf = np.clip((cosv - COS_SEEN) / (COS_FULL - COS_SEEN), 0.0, 1.0)
         conf = np.where(front & in_mask & inside2, conf, 0.0)
+        if self.edge_dist is not None:
+            cand = np.nonzero(conf > 0)[0]
+            d, _ = _nearest(self.edge_dist, uv[cand])
+            near = cand[d < self.band]
+            if len(near):
+                bgc, _ = _nearest(self.bg_colour, uv[near])
+                col = _bilinear(self.photo, uv[near])
+                like_bg = np.linalg.norm(col - bgc, axis=1) < BG_TOL
+                conf[near[like_bg]] = 0.0
         return uv, conf
 
 
@@ -150,12 +173,14 @@ def _harmonic_fill(faces, n, known, values):
     return out
 
 
-def texture_surface(verts, faces, photo_rgb, mask, camera, body_axes=None, pelvis=None, progress=None):
+def texture_surface(verts, faces, photo_rgb, mask, camera, body_axes=None, pelvis=None, no_mirror=None,
+                    progress=None):
     """Colour ``verts`` (camera frame) from ``photo_rgb`` (H×W×3 float sRGB in [0, 1]).
 
     ``body_axes``: 3×3 columns = the body's left, up and forward directions in the camera frame (the fitted root
     rotation); ``pelvis``: a point of the coronal plane. Both default to a body facing the camera at the mesh's
-    centre.
+    centre. ``no_mirror`` (V bool): vertices whose mirror image is no good guess (the back of the head would get the
+    face): they are filled by propagation from their seen surroundings (hair at the top and sides) only.
     """
     from scipy.spatial import cKDTree
 
@@ -166,7 +191,7 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, body_axes=None, pelvi
     n = len(verts)
     if progress is not None:
         progress(0.0, "Texturing from the photo")
-    vis = _Visibility(verts, faces, mask, camera)
+    vis = _Visibility(verts, faces, mask, camera, photo)
     normals = vertex_normals(verts, faces)
     uv, conf = vis.confidence(verts, normals)
     seen = conf > 0
@@ -186,6 +211,8 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, body_axes=None, pelvi
         tree = cKDTree(verts[good])
         dist, j = tree.query(mirrored, k=1, distance_upper_bound=MIRROR_RADIUS)
         ok = np.isfinite(dist)
+        if no_mirror is not None:
+            ok &= ~np.asarray(no_mirror, dtype=bool)
         src = np.nonzero(good)[0]
         fill[ok] = colours[src[j[ok]]]
         have = ok

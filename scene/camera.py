@@ -4,7 +4,9 @@ The core's camera convention (``Character.camera``): a pinhole camera in the bod
 Y up) of the character *in its photo pose*, as a dict with
 ``width``, ``height`` (photo pixels), ``focal_px``, optional ``cx``, ``cy`` (principal point, pixels;
 default the centre), ``R`` (3×3) and ``t`` (3,) mapping a body-frame point X to OpenCV camera
-coordinates ``R @ X + t`` (x right, y down, z forward).
+coordinates ``R @ X + t`` (x right, y down, z forward). Without ``R``/``t`` the body frame *is* the
+camera's frame (camera at the origin looking down -Z, Y up: the built-in path's convention), i.e.
+``R = diag(1, -1, -1)``, ``t = 0``.
 """
 
 import bpy
@@ -19,8 +21,8 @@ BLENDER_CAM_TO_CV = np.diag([1.0, -1.0, -1.0])
 
 def camera_matrix_world(camera):
     """4×4 camera-to-world matrix in Blender's frame for a core camera dict."""
-    R = np.asarray(camera["R"], dtype=np.float64)
-    t = np.asarray(camera["t"], dtype=np.float64)
+    R = np.asarray(camera.get("R", np.diag([1.0, -1.0, -1.0])), dtype=np.float64)
+    t = np.asarray(camera.get("t", np.zeros(3)), dtype=np.float64)
     M = np.eye(4)
     M[:3, :3] = Y_UP_TO_Z_UP @ R.T @ BLENDER_CAM_TO_CV
     M[:3, 3] = -Y_UP_TO_Z_UP @ R.T @ t

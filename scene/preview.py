@@ -71,9 +71,14 @@ def render_preview(collection, photo_path, out_path, height=768):
         world.color = (0.8, 0.8, 0.82)
         scene.world = world
         scene.render.engine = "BLENDER_WORKBENCH"
-        scene.display.shading.light = "STUDIO"
+        # flat light shows the texture's own colours (the bpy wheel's headless studio light renders far darker);
+        # cavity shading keeps the shape readable
+        scene.display.shading.light = "FLAT"
         scene.display.shading.color_type = "TEXTURE"
+        scene.display.shading.show_cavity = True
+        scene.display.shading.cavity_type = "BOTH"
         scene.display.shading.show_shadows = False
+        scene.display.render_aa = "8"
         scene.display_settings.display_device = "sRGB"
         scene.view_settings.view_transform = "Standard"
         scene.render.resolution_x, scene.render.resolution_y = width, height

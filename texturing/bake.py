@@ -298,3 +298,29 @@ def sample_image(image, uv):
     top = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
     bot = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
     return top * (1 - fy) + bot * fy
+
+
+def resample_texture(loop_uvs, image, size, progress=None):
+    """Re-bake ``image`` (H, W, 4 uint8, row 0 = top) at ``size`` through the same UVs ``loop_uvs``.
+
+    Every texel of the new image inside a UV triangle takes the old image's bilinear value at its own UV
+    (barycentric on the triangle's corner UVs); the gutter is then refilled from the nearest chart, so a
+    texture taken to another size is as seam-safe as a fresh bake. Returns a ``BakeResult``.
+    """
+    uv = np.asarray(loop_uvs, dtype=np.float64)
+    texels = rasterize(uv, size, progress=progress)
+    texel_uv = _interpolate(texels, uv.astype(np.float32))
+    src = np.asarray(image)
+    if src.ndim != 3 or src.shape[2] != 4 or src.dtype != np.uint8:
+        raise InputError(f"The texture to re-bake must be (H, W, 4) uint8, got {src.shape} {src.dtype}.")
+    values = sample_image(src, texel_uv)
+    h, w = _size_hw(size)
+    out = np.zeros((h, w, 4), np.uint8)
+    out[texels.rows, texels.cols] = np.clip(np.rint(values), 0, 255).astype(np.uint8)
+    coverage = np.zeros((h, w), bool)
+    coverage[texels.rows, texels.cols] = True
+    face_map = np.full((h, w), -1, np.int32)
+    face_map[texels.rows, texels.cols] = texels.face
+    fill_gutter(out, coverage)
+    _report(progress, 1.0, "Re-baking the texture")
+    return BakeResult(out, coverage, face_map, texels)

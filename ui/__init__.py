@@ -1,8 +1,8 @@
-"""Blender UI: preferences, menus and panels (bpy)."""
+"""Blender UI: preferences, menus and the sidebar panel (bpy)."""
 
-from . import menus, preferences
+from . import menus, panel, preferences
 
-classes = preferences.classes + menus.classes
+classes = preferences.classes + menus.classes + panel.classes
 
 
 def register_menus():

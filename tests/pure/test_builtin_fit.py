@@ -40,6 +40,37 @@ def test_rasterize_matches_analytic_area_and_depth_order():
     assert np.array_equal(cover, fid >= 0)
 
 
+def test_fast_posing_matches_the_body_model():
+    """The fit's own posing (sparse blend shapes, level-wise FK, keypoint tables) equals AnnyModel.forward."""
+    model = load_anny()
+    fm = bf._fit_model(model)
+    rng = np.random.default_rng(3)
+    for _ in range(2):
+        shape = rng.uniform(0.05, 0.95, model.n_shape)
+        shape[model.phenotype_names.index("age")] = rng.uniform(0.4, 1.0)     # adults (no newborn shapes)
+        R = skinning.rodrigues(rng.normal(0, 0.3, (model.n_joints, 3)))
+        t = rng.normal(0, 1, 3)
+        ref = model.forward(shape, R, t)
+        verts, joints, _ = fm.posed(shape, R, t)
+        assert np.abs(verts - ref.verts).max() < 1e-9 and np.abs(joints - ref.joints).max() < 1e-9
+        # the landmark points pushed through skinning equal the regressor applied to the skinned mesh
+        X = np.zeros(3 * (1 + len(bf.POSE_GROUPS)) + 3 + len(bf.FIT_PHENOTYPES))
+        prob = bf._Problem(fm, np.zeros((33, 2)), np.ones(33), np.zeros((33, 3)), bf.default_camera(100, 100),
+                           100.0, shape)
+        X[:3] = bf.rotmat_to_aa(R[0])
+        X[prob.n_pose:prob.n_pose + 3] = t
+        X[prob.n_pose + 3:] = shape[prob.shape_idx]
+        Rx, tx, sx = prob.unpack(X[None])
+        posed = model.forward(sx[0], Rx[0], tx[0])
+        pts, _ = prob.evaluate(X[None])
+        kp = model.keypoints(posed.verts, "all")
+        labels = list(model.keypoint_labels)
+        for n, i in enumerate(fm.landmarks):
+            kind, name = bf.LANDMARK_MAP[i]
+            want = kp[labels.index(name)] if kind == "kp" else posed.joints[model.joint_names.index(name)]
+            assert np.abs(pts[0, n] - want).max() < 1e-9
+
+
 def _synthetic_person(model, seed):
     rng = np.random.default_rng(seed)
     shape = model.zero_shape()
@@ -137,3 +168,15 @@ def test_fit_numbers_flag_a_poor_fit(fitted):
                   mask=np.roll(person.mask, person.mask.shape[1] // 3, axis=1), image_size=person.image_size)
     fit = bf.fit_body(bad, model)
     assert fit.numbers["silhouette_iou"] < good.numbers["silhouette_iou"] - 0.3
+
+
+def test_rotation_helpers():
+    rng = np.random.default_rng(0)
+    aa = rng.normal(0, 1, (200, 3))
+    aa[:5] = aa[:5] / np.linalg.norm(aa[:5], axis=1, keepdims=True) * (np.pi - 1e-4)   # near a half turn
+    R = skinning.rodrigues(aa)
+    assert np.abs(skinning.rodrigues(bf.rotmat_to_aa(R)) - R).max() < 1e-6
+    a, b = rng.normal(size=3), rng.normal(size=3)
+    S = bf.swing(a, b)
+    assert np.allclose(S @ (a / np.linalg.norm(a)), b / np.linalg.norm(b)) and np.isclose(np.linalg.det(S), 1)
+    assert np.allclose(bf.swing(a, -a) @ a, -a)

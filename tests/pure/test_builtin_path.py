@@ -14,7 +14,7 @@ from character_from_photo.inference import builtin_fit as bf
 from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
 from character_from_photo.inference.person import detect_person
 from character_from_photo.inference.photo import load_photo
-from character_from_photo.rigging.weights import closest_points
+from builtin_eval import aligned_chamfer, gt_in_camera_frame, polygon_silhouette
 
 TIGHT = ("a_pose_average", "arms_raised_heavy")   # outfits without loose garments
 
@@ -27,53 +27,6 @@ def recs(rendered_photos):
         person = detect_person(photo)
         out.append((item, photo, person, reconstruct_builtin(photo, person)))
     return out
-
-
-def polygon_silhouette(verts, faces, camera, H, W):
-    """Union of the projected triangles, filled one by one by skimage (independent of builtin_fit.rasterize)."""
-    from skimage.draw import polygon
-
-    uv, _ = bf.project(verts, camera)
-    sil = np.zeros((H, W), bool)
-    tri = uv[faces]
-    # skimage samples pixel centres at integer coordinates: shift by half a pixel
-    for t in tri - 0.5:
-        rr, cc = polygon(t[:, 1], t[:, 0], shape=(H, W))
-        sil[rr, cc] = True
-    return sil
-
-
-def umeyama(src, dst):
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    a, b = src - mu_s, dst - mu_d
-    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-    R = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / (a * a).sum(1).mean()
-    return lambda x: s * (x - mu_s) @ R.T + mu_d
-
-
-def aligned_chamfer(verts, faces, gt_verts, gt_faces, iters=30):
-    """Symmetric mean point-to-surface distance after a similarity ICP (scale, rotation, translation)."""
-    from scipy.spatial import cKDTree
-
-    A = verts - verts.mean(0)
-    A = A * np.sqrt(((gt_verts - gt_verts.mean(0)) ** 2).sum(1).mean() / (A ** 2).sum(1).mean()) + gt_verts.mean(0)
-    tb = cKDTree(gt_verts)
-    for _ in range(iters):
-        _, j = tb.query(A)
-        _, i = cKDTree(A).query(gt_verts)
-        A = umeyama(np.concatenate([A, A[i]]), np.concatenate([gt_verts[j], gt_verts]))(A)
-    d1 = closest_points(gt_verts, gt_faces, A).distance
-    d2 = closest_points(A, faces, gt_verts).distance
-    return 0.5 * (d1.mean() + d2.mean())
-
-
-def gt_in_camera_frame(item):
-    """The fixture's posed mesh in our camera frame (OpenCV camera axes → x right, y up, looking down -Z)."""
-    c = item["camera"]
-    X = item["verts"] @ np.asarray(c["R"]).T + np.asarray(c["t"])
-    return X * np.array([1.0, -1.0, -1.0])
 
 
 def render_colours(verts, faces, colour_fn, camera, H, W):
@@ -178,31 +131,31 @@ def test_back_is_not_background(recs):
 
 
 def test_bake_fills_every_chart_and_keeps_the_front(recs):
-    """Through the shared UV + bake stage: every texel inside a chart gets a colour from the sampler, and the
-    front view rendered through the baked texture still matches the photo."""
-    from character_from_photo.texturing import bake, uv_atlas
+    """Through the shared stages (rig, un-pose, decimate, UV atlas, bake with the sampler on the mesh re-posed into
+    the photo pose): every texel inside a chart gets a colour, and the front view rendered through the baked texture
+    still matches the photo."""
+    from character_from_photo.texturing import bake, texture_character
 
     item, photo, person, rec = recs[0]
-    atlas = uv_atlas.build_atlas(rec.verts, rec.faces, texture_size=1024)
-    loop_uvs = atlas.loop_uvs.astype(np.float64)
-    res = bake.bake_sampler(loop_uvs, rec.faces, rec.verts, rec.sampler, size=1024)
-    img = res.image
-    cov = res.coverage
-    assert cov.any()
-    assert np.all(img[cov, 3] == 255)
-    # every triangle big enough to hold texels has its centroid texel covered and coloured (no empty chart part)
+    char = character_from_builtin(rec)
+    tex = texture_character(char, texture_size=1024, target_faces=20000, sampler=rec.texture_sampler,
+                            sampler_verts=rec.texture_sampler_verts)
+    img, loop_uvs = tex.texture, tex.loop_uvs.astype(np.float64)
+    assert len(tex.faces) <= 21000 and img.shape == (1024, 1024, 4)
+    assert np.all(img[..., 3] == 255)
+    # every triangle big enough to hold texels has its centroid texel coloured (no empty part of a chart)
     e1, e2 = (loop_uvs[:, 1] - loop_uvs[:, 0]) * 1024, (loop_uvs[:, 2] - loop_uvs[:, 0]) * 1024
     big = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 8.0
     cen = loop_uvs[big].mean(axis=1)
     cols = np.clip((cen[:, 0] * 1024).astype(int), 0, 1023)
     rows = np.clip(((1 - cen[:, 1]) * 1024).astype(int), 0, 1023)
-    assert big.sum() > 1000 and cov[rows, cols].all()
-    assert not np.any(np.all(img[cov, :3] == 0, axis=1))       # nothing left at an empty (black) colour
-    # front view through the texture
+    assert big.sum() > 1000
+    assert not np.any(np.all(img[rows, cols, :3] == 0, axis=1))     # nothing left at an empty (black) colour
+    # front view of the decimated character, re-posed into the photo pose, through the texture
+    posed = rec.texture_sampler_verts(tex)
     H, W = item["mask"].shape
-
-    uv, z = bf.project(rec.verts, rec.camera)
-    fid, bary, _ = bf.rasterize(uv, z, rec.faces, H, W)
+    uv, z = bf.project(posed, rec.camera)
+    fid, bary, _ = bf.rasterize(uv, z, tex.faces, H, W)
     sel = (fid >= 0) & item["mask"]
     tex_uv = np.einsum("nk,nkc->nc", bary[sel].astype(np.float64), loop_uvs[fid[sel]])
     col = bake.sample_image(img[..., :3].astype(np.float64) / 255.0, tex_uv)
@@ -214,7 +167,7 @@ def test_character_from_builtin(recs):
     from character_from_photo.rigging.unpose import repose
 
     item, photo, person, rec = recs[1]
-    char = character_from_builtin(photo, person, rec=rec)
+    char = character_from_builtin(rec, {"rest_pose": "A"})
     char.validate()
     assert char.n_verts == len(rec.verts) and char.vertex_colors.shape == (len(rec.verts), 3)
     posed = repose(char.rest_verts, char.skin_indices, char.skin_weights.astype(np.float64), char.rest_joints,

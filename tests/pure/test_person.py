@@ -129,7 +129,9 @@ _BIG_SCRIPT = textwrap.dedent(
     t = time.perf_counter()
     res = person.detect_person({path!r})
     dt = time.perf_counter() - t
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    # VmHWM is this process image's own peak; ru_maxrss would include the parent's RSS at fork time
+    hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:")]
+    rss = int(hwm[0].split()[1]) / 1024.0 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print("RESULT", res.mask.shape[1], res.mask.shape[0], res.height_px, f"{{dt:.2f}}", f"{{rss:.0f}}")
     """
 )
