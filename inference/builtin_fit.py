@@ -27,6 +27,8 @@ Fit (a small ``scipy.optimize.least_squares`` problem with a batched, hand-vecto
    Model points are Anny's own COCO keypoint regressor (+ heels and toes) and finger joints for the hands; the
    regressor is pushed through skinning exactly (``kp_k = Σ_j A_j P_kj``, P linear in the blend-shape
    coefficients), so no mesh is skinned inside the optimiser.
+   When the 2D error stays above ``RETRY_REPROJ_PCT`` (BlazePose's 3D disagrees with its 2D, typically from behind
+   or at steep angles), the problem is solved again with the 3D term weakened and kept if the 2D error drops.
 3. Build from the silhouette: a coordinate search over ``gender``, ``weight`` and ``muscle`` (grid, then refined
    around the best) maximising the silhouette IoU with the mask, model pixels outside the mask counting
    ``OUTSIDE_PENALTY`` times (clothes only add).
@@ -46,6 +48,9 @@ from ..rigging import skinning
 
 FOCAL_FRACTION = 0.9  # focal length / long side of the photo (≈ 30 mm full-frame equivalent on the long side)
 VIS_FLOOR = 0.05
+RETRY_REPROJ_PCT = 1.5  # 2D error (% of height) above which the fit is retried with less trust in the 3D landmarks
+RETRY_3D_FACTOR = 0.3
+RETRY_GAIN = 0.8        # the retry is kept when it cuts the 2D error to this fraction or less
 OUTSIDE_PENALTY = 1.5  # silhouette score: body pixels outside the mask count this much (clothes only add)
 ADULT_AGE = 0.67  # Anny's "young" adult anchor
 
@@ -616,6 +621,29 @@ def _mask_score(fm, shape, rotmats, trans, mask_small, cam_small, faces):
     return inter / max(inter + OUTSIDE_PENALTY * outside + missing, 1), verts
 
 
+def _jacobian(prob, weights):
+    """Forward-difference Jacobian of the residuals, all perturbations evaluated in one batch."""
+    def jac(x):
+        h = 1e-6
+        Xb = np.repeat(x[None], prob.n + 1, axis=0)
+        Xb[1:] += np.eye(prob.n) * h
+        Xb[1:, prob.n_pose + 3:] = np.where(Xb[1:, prob.n_pose + 3:] > 1.0, x[prob.n_pose + 3:] - h,
+                                            Xb[1:, prob.n_pose + 3:])
+        r = prob.residuals(Xb, weights)
+        step = (Xb[1:] - x[None]).sum(axis=1)
+        return ((r[1:] - r[0][None]) / step[:, None]).T
+    return jac
+
+
+def _reproj_pct(prob, X, vis, hpx):
+    """Visibility-weighted mean 2D error of the mapped landmarks, % of the person's height."""
+    pts, _ = prob.evaluate(X[None])
+    uv, _ = project(pts[0], prob.cam)
+    err = np.linalg.norm(uv - prob.lm2d, axis=1)
+    v = np.clip(vis[prob.fm.landmarks], 0, 1)
+    return 100.0 * float(np.sum(err * v) / max(np.sum(v), 1e-9)) / hpx
+
+
 def _shape_from_silhouette(fm, shape, rotmats, trans, mask_small, cam_small, faces):
     """Coordinate search over the build phenotypes (weight, then muscle) on the silhouette score."""
     names = fm.model.phenotype_names
@@ -685,19 +713,23 @@ def fit_body(person, model=None, options=None, progress=None, cancel=None):
     def fun(x):
         return prob.residuals(x[None], weights)[0]
 
-    def jac(x):
-        h = 1e-6
-        Xb = np.repeat(x[None], prob.n + 1, axis=0)
-        Xb[1:] += np.eye(prob.n) * h
-        Xb[1:, prob.n_pose + 3:] = np.where(Xb[1:, prob.n_pose + 3:] > 1.0, x[prob.n_pose + 3:] - h,
-                                            Xb[1:, prob.n_pose + 3:])
-        r = prob.residuals(Xb, weights)
-        step = (Xb[1:] - x[None]).sum(axis=1)
-        return ((r[1:] - r[0][None]) / step[:, None]).T
+    jac = _jacobian(prob, weights)
 
     sol = least_squares(fun, X, jac=jac, bounds=(lb, ub), loss="soft_l1", f_scale=0.02, max_nfev=60,
                         x_scale="jac", tr_solver="lsmr")
     X = sol.x
+    nfev = int(sol.nfev)
+    # When the metric 3D landmarks disagree with the 2D ones (BlazePose's depth is least reliable from behind or
+    # at steep angles), the 2D fit suffers: trust the 3D term less and keep that solution if the 2D error drops.
+    err0 = _reproj_pct(prob, X, vis, hpx)
+    if err0 > RETRY_REPROJ_PCT and not options.get("weight_3d"):
+        weights_lo = dict(weights, **{"3d": weights["3d"] * RETRY_3D_FACTOR})
+        sol2 = least_squares(lambda x: prob.residuals(x[None], weights_lo)[0], X, jac=_jacobian(prob, weights_lo),
+                             bounds=(lb, ub), loss="soft_l1", f_scale=0.02, max_nfev=40, x_scale="jac",
+                             tr_solver="lsmr")
+        nfev += int(sol2.nfev)
+        if _reproj_pct(prob, sol2.x, vis, hpx) < RETRY_GAIN * err0:
+            X = sol2.x
     report(0.6, "Fitting the body")
 
     R, t, shapes = prob.unpack(X[None])
@@ -728,7 +760,7 @@ def fit_body(person, model=None, options=None, progress=None, cancel=None):
         "visibility": {"mean": float(vis.mean()), "n_visible": int((vis >= 0.5).sum()), "low": low},
         "person_height_px": hpx,
         "fit_seconds": time.perf_counter() - t0,
-        "optimizer_nfev": int(sol.nfev),
+        "optimizer_nfev": nfev,
     }
     report(1.0, "Fitting the body")
     return BodyFit(shape=shape, rotmats=rotmats, translation=trans, camera=camera, verts=verts,

@@ -10,11 +10,11 @@ points take the photo's colour (bilinear); the confidence fades out towards graz
 
 Back and occluded parts: each unseen vertex is mirrored through the body's coronal plane (the plane through the
 pelvis spanned by the body's up and left-right axes, from the fitted root orientation); it takes the colour of the
-nearest seen vertex to its mirror image when there is one close enough (``MIRROR_RADIUS``), so the back of the
-shirt continues the shirt and the back of the trousers the trousers (not for ``no_mirror`` vertices: the back of
-the head is propagated from the hair and skin around it rather than given the face). Whatever is still uncoloured (inner sides,
-soles, a mirror image that lands on nothing seen) is filled by harmonic interpolation over the mesh graph from
-the coloured vertices (one sparse solve), so no vertex stays untextured. Grazing-angle vertices blend the photo
+nearest seen vertex to its mirror image when there is one close enough (``MIRROR_RADIUS``), so the back of the shirt
+continues the shirt and the back of the trousers the trousers (not for ``no_mirror`` vertices: the back of the head
+is propagated from the hair and skin around it rather than given the face). Whatever is still uncoloured (inner
+sides, soles, a mirror image that lands on nothing seen) is filled by harmonic interpolation over the mesh graph
+from the coloured vertices (one sparse solve), so no vertex stays untextured. Grazing-angle vertices blend the photo
 with the fill by their confidence.
 
 ``texture_surface(verts, faces, photo_rgb, mask, camera, body_axes)`` returns a :class:`SurfaceTexture` with

@@ -176,3 +176,23 @@ def test_character_from_builtin(recs):
     # rest pose is upright: feet below the head
     names = list(char.joint_names)
     assert char.rest_joints[names.index("head"), 1] > char.rest_joints[names.index("foot.L"), 1] + 1.0
+
+
+def test_progress_and_cancel(recs):
+    from character_from_photo.errors import CancelledError
+
+    item, photo, person, rec = recs[2]
+    seen = []
+    reconstruct_builtin(photo, person, {"texture": False}, progress=lambda f, s: seen.append((f, s)))
+    fr = [f for f, _ in seen]
+    assert len(fr) >= 5 and fr[0] == 0.0 and fr[-1] >= 0.79 and all(b >= a - 1e-9 for a, b in zip(fr, fr[1:]))
+    assert all(isinstance(s, str) and s for _, s in seen)
+
+    calls = []
+
+    def cancel_after_three(f, s):
+        calls.append(f)
+        if len(calls) > 3:
+            raise CancelledError("Cancelled by the user; nothing was added.")
+    with pytest.raises(CancelledError):
+        reconstruct_builtin(photo, person, progress=cancel_after_three)

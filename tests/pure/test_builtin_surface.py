@@ -26,7 +26,8 @@ def test_surface_grows_into_a_loose_garment_with_depth():
     model = load_anny()
     W, H = 512, 640
     cam = bf.default_camera(W, H)
-    body = model.forward(model.zero_shape(), np.tile(np.eye(3), (model.n_joints, 1, 1)), np.array([0, 0.05, -2.4])).verts
+    rest = np.tile(np.eye(3), (model.n_joints, 1, 1))
+    body = model.forward(model.zero_shape(), rest, np.array([0, 0.05, -2.4])).verts
     faces = model.faces
     sil = _polygon_silhouette(body, faces, cam, H, W)
     # a coat: 10 px wider all round, the arm gaps bridged near the torso
