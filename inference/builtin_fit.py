@@ -251,9 +251,12 @@ def rotmat_to_aa(R):
 
 
 def swing(a, b):
-    """Smallest rotation (3×3) taking direction a to direction b."""
-    a = a / (np.linalg.norm(a) + 1e-12)
-    b = b / (np.linalg.norm(b) + 1e-12)
+    """Smallest rotation (3×3) taking direction a to direction b (identity when either is degenerate)."""
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if na < 1e-9 or nb < 1e-9 or not np.isfinite(na * nb):
+        return np.eye(3)
+    a = a / na
+    b = b / nb
     v = np.cross(a, b)
     s = np.linalg.norm(v)
     c = float(np.dot(a, b))
@@ -268,10 +271,17 @@ def swing(a, b):
 
 
 def frame_from(x_axis, y_axis):
-    """Right-handed orthonormal frame (columns) with y exactly along y_axis and x as close as possible."""
-    y = y_axis / np.linalg.norm(y_axis)
+    """Right-handed orthonormal frame (columns) with y exactly along y_axis and x as close as possible (identity
+    when the axes are degenerate)."""
+    ny = np.linalg.norm(y_axis)
+    if ny < 1e-9 or not np.isfinite(ny):
+        return np.eye(3)
+    y = y_axis / ny
     x = x_axis - np.dot(x_axis, y) * y
-    x /= np.linalg.norm(x) + 1e-12
+    nx = np.linalg.norm(x)
+    if nx < 1e-9:
+        return np.eye(3)
+    x /= nx
     z = np.cross(x, y)
     return np.stack([x, y, z], axis=1)
 
@@ -279,7 +289,11 @@ def frame_from(x_axis, y_axis):
 # ---------------------------------------------------------------------------------------------- model data
 
 class _FitModel:
-    """What the optimiser needs from Anny, precomputed once: levels, keypoint P matrices, blend shapes."""
+    """What the optimiser needs from Anny, precomputed once: levels, keypoint P matrices, blend shapes.
+
+    Reads ``AnnyModel``'s sparse blend-shape arrays (``_bs_vertex``, ``_bs_shape``, ``_bs_delta``, ``_bs_newborn``)
+    and bone-head tables (``_head_template``, ``_head_bs``) directly, to pose only what each step needs;
+    ``tests/pure/test_builtin_fit.py`` checks the result against ``AnnyModel.forward``."""
 
     def __init__(self, model):
         self.model = model

@@ -13,6 +13,8 @@ Method (vectorised numpy + one sparse solve per round):
 3. The offsets become image-plane displacements at the vertex's depth and are spread over the whole mesh by a
    Laplacian-regularised least-squares solve (soft constraints on the rim vertices, a weak pull to zero
    elsewhere), so front and back follow smoothly and no vertex moves alone (no spikes).
+   Small features (fingers, toes, eyes: ``rigid``) get stiff edges so their tiny triangles move as blocks; after
+   the rounds, any face that still folded over has the displacement around it relaxed (``_unfold``).
 4. After the rounds, depth: the outward growth of each rim is interpolated over the surface the same way and
    applied along the view axis to the front and back (``DEPTH_RATIO`` × the growth), so a skirt or coat gets a
    rounded cross-section instead of a flat extrusion; rim vertices (view-perpendicular normals) do not move in
