@@ -785,3 +785,58 @@ def fit_body(person, model=None, options=None, progress=None, cancel=None):
 def _landmark_names():
     from .blazepose import LANDMARK_NAMES
     return LANDMARK_NAMES
+
+
+# ---------------------------------------------------------------------------------------------- limbs vs surface
+
+# Limb segments re-posed against the silhouette-shaped surface, parents first: (rotated bone, bones whose vertices
+# the segment owns). Their rotation is what explains a limb's shift in the photo; left to the surface step as
+# vertex offsets, un-posing would keep it as a limb bent away from its bone in the rest mesh.
+LIMB_SEGMENTS = tuple((f"{b}.{s}", (f"{b}.{s}", f"{b[:-1]}2.{s}"))
+                      for s in ("L", "R") for b in ("upperleg01", "lowerleg01", "upperarm01", "lowerarm01"))
+LIMB_MAX_DEG = 25.0      # largest correction of one segment
+LIMB_LOOSE_M = 0.03      # outward growth above this (a loose garment) counts less in the limb's rotation
+
+
+def refine_limbs(fit, model, surface_verts, max_deg=LIMB_MAX_DEG):
+    """Re-pose the limbs so the body follows ``surface_verts`` (same topology, camera frame): per segment, parent
+    first, the rotation about its joint (weighted Kabsch) that best carries the segment's body vertices onto the
+    surface's, vertices that grew outwards (loose garments) down-weighted. Returns a new :class:`BodyFit` (the
+    landmark numbers are the landmark fit's) and the corrections in degrees per segment."""
+    from dataclasses import replace
+
+    fm = _fit_model(model)
+    names = list(model.joint_names)
+    parents = np.asarray(model.parents)
+    Wt = np.asarray(model.weights)
+    target = np.asarray(surface_verts, dtype=np.float64)
+    rotmats = np.array(fit.rotmats, dtype=np.float64)
+    verts, joints, A = fm.posed(fit.shape, rotmats, fit.translation)
+    faces = np.asarray(fit.faces)
+    from .builtin_surface import vertex_normals
+    N = vertex_normals(verts, faces)
+    growth = np.einsum("vc,vc->v", target - verts, N)
+    loose = 1.0 / (1.0 + (np.maximum(growth, 0.0) / LIMB_LOOSE_M) ** 2)
+    report = {}
+    for bone, owners in LIMB_SEGMENTS:
+        j = names.index(bone)
+        cols = [names.index(o) for o in owners if o in names]
+        w = Wt[:, cols].sum(axis=1) * loose
+        sel = w > 0.5 * w.max() if w.max() > 0 else np.zeros(len(w), bool)
+        if sel.sum() < 20:
+            continue
+        h = joints[j]
+        x, y, ww = verts[sel] - h, target[sel] - h, w[sel][:, None]
+        U, _, Vt = np.linalg.svd((y * ww).T @ x)
+        D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+        Rd = U @ D @ Vt
+        ang = np.degrees(np.arccos(np.clip((np.trace(Rd) - 1) / 2, -1, 1)))
+        if ang > max_deg:  # clamp: the same axis, at most max_deg
+            Rd = skinning.rodrigues(rotmat_to_aa(Rd) * (max_deg / ang))
+            ang = max_deg
+        Gp = A[parents[j], :3, :3]           # parent's world rotation (skinning transforms share it)
+        rotmats[j] = Gp.T @ Rd @ Gp @ rotmats[j]
+        verts, joints, A = fm.posed(fit.shape, rotmats, fit.translation)
+        report[bone] = float(ang)
+    numbers = dict(fit.numbers, limb_refine_deg=report)
+    return replace(fit, rotmats=rotmats, verts=verts, joints=joints, numbers=numbers), report

@@ -132,6 +132,14 @@ def reconstruct_builtin(photo, person, options=None, progress=None):
         surf = builtin_surface.shape_surface(fit.verts, fit.faces, mask, fit.camera, options.get("surface"),
                                              progress=_stage(progress, 0.45, 0.8), rigid=rigid_features(model))
         verts, surf_numbers = surf.verts, surf.numbers
+        if options.get("refine_limbs", True):
+            # the pose, not vertex offsets, should explain where the limbs are in the photo (else the rest mesh
+            # keeps the offsets: a limb bent away from its straight rest bone)
+            fit, _ = builtin_fit.refine_limbs(fit, model, verts)
+            if options.get("limb_resurface", True):
+                surf = builtin_surface.shape_surface(fit.verts, fit.faces, mask, fit.camera, options.get("surface"),
+                                                     rigid=rigid_features(model))
+                verts, surf_numbers = surf.verts, surf.numbers
     else:
         verts, surf_numbers = fit.verts.copy(), {}
     t_surf = time.perf_counter()

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
+from ..rigging.weights import closest_points_on_triangles
 
 DEFAULT_TARGET_FACES = 40000
 
@@ -60,54 +61,6 @@ def vertex_normals(verts, faces):
     return vn / np.maximum(n, 1e-30)
 
 
-def closest_point_barycentric(p, a, b, c):
-    """Closest point on triangles (a, b, c) to points p (all (N, 3)), as barycentric weights (N, 3).
-
-    Vectorised form of the Voronoi-region test in Ericson, *Real-Time Collision Detection*, 5.1.5.
-    """
-    ab, ac, ap = b - a, c - a, p - a
-    d1 = np.einsum("ij,ij->i", ab, ap)
-    d2 = np.einsum("ij,ij->i", ac, ap)
-    bp = p - b
-    d3 = np.einsum("ij,ij->i", ab, bp)
-    d4 = np.einsum("ij,ij->i", ac, bp)
-    cp = p - c
-    d5 = np.einsum("ij,ij->i", ab, cp)
-    d6 = np.einsum("ij,ij->i", ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    tiny = 1e-300
-    # interior (default)
-    denom = va + vb + vc
-    denom = np.where(np.abs(denom) < tiny, tiny, denom)
-    v = vb / denom
-    w = vc / denom
-    bary = np.stack([1.0 - v - w, v, w], axis=1)
-
-    def put(mask, bu, bv, bw):
-        if np.any(mask):
-            bary[mask] = np.stack([bu[mask], bv[mask], bw[mask]], axis=1)
-
-    one = np.ones_like(d1)
-    zero = np.zeros_like(d1)
-    # edges (assigned before vertices so vertex regions win where both tests pass)
-    m_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-    t_bc = (d4 - d3) / np.maximum((d4 - d3) + (d5 - d6), tiny)
-    put(m_bc, zero, 1 - t_bc, t_bc)
-    m_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    t_ac = d2 / np.where(np.abs(d2 - d6) < tiny, tiny, d2 - d6)
-    put(m_ac, 1 - t_ac, zero, t_ac)
-    m_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-    t_ab = d1 / np.where(np.abs(d1 - d3) < tiny, tiny, d1 - d3)
-    put(m_ab, 1 - t_ab, t_ab, zero)
-    # vertices
-    put((d6 >= 0) & (d5 <= d6), zero, zero, one)
-    put((d3 >= 0) & (d4 <= d3), zero, one, zero)
-    put((d1 <= 0) & (d2 <= 0), one, zero, zero)
-    return bary
-
-
 def closest_points_on_mesh(points, verts, faces, point_normals=None, k=12, chunk=65536):
     """For each point, the closest point on the mesh among the ``k`` faces with the nearest centroids.
 
@@ -133,8 +86,7 @@ def closest_points_on_mesh(points, verts, faces, point_normals=None, k=12, chunk
         flat = cand.reshape(-1)
         pp = np.repeat(p, k, axis=0)
         t = tri[flat]
-        bary = closest_point_barycentric(pp, t[:, 0], t[:, 1], t[:, 2])
-        q = np.einsum("nk,nkj->nj", bary, t)
+        q, bary = closest_points_on_triangles(pp, t[:, 0], t[:, 1], t[:, 2])
         d2 = np.einsum("ij,ij->i", pp - q, pp - q).reshape(m, k)
         score = d2.copy()
         if point_normals is not None:

@@ -1,0 +1,127 @@
+"""Built-in path, the character's REST mesh (inference/builtin_path.py → rigging/unpose.py) against the ground truth.
+
+What an artist sees and what the armature deforms is ``Character.rest_verts``. On the rendered photos the truth is
+known: Anny shaped with the fixture's phenotypes and posed into the same A rest pose (``rigging.unpose``'s
+``rest_pose_rotations``, which the product's rig uses too). The oracle is that mesh (the fixture's parameters, not
+our output); the one unobservable monocular scale (and the rest frame's origin) is removed by a similarity
+(Umeyama) alignment over the compared vertices — same topology, so vertex to vertex, no ICP.
+
+Compared vertices: the body's tight-outfit surface. Under a loose garment (the skirt of ``walking_slim_skirt``) the
+clothed surface legitimately leaves the body, so body vertices inside the garment's vertical span (arms and hands
+excepted) are left out; fingers and toes (tiny, posed by no landmark) are left out everywhere.
+
+Thresholds, and why:
+- rest deviation mean ≤ 1.5 cm, 95th percentile ≤ 3.0 cm: the photo-space Chamfer budget for tight outfits is 2 cm;
+  a rest mesh that keeps the photo's pose errors as offsets shows them here as several cm over a whole limb (the
+  walking leg's 8 cm drags), while honest shape error (build from one view) stays around 1 cm on average.
+- limb following: per arm/leg segment (upper/lower arm, thigh, shin), the centroid of the vertices the body model
+  assigns to that segment must lie within 2 cm of our own rest bone line, and within 1.5 cm of where the truth's
+  centroid lies relative to its bone (a limb is not centred on its bone exactly; the truth's own offset is ~1 cm).
+  A leg dragged off its bone by the surface step (crossing the other leg while the skeleton stands straight)
+  moves that centroid by several cm.
+"""
+
+import numpy as np
+import pytest
+
+from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
+from character_from_photo.inference.person import detect_person
+from character_from_photo.inference.photo import load_photo
+from character_from_photo.rigging.unpose import rest_pose_rotations
+
+MEAN_CM, P95_CM = 1.5, 3.0
+LIMB_CM, LIMB_VS_GT_CM = 2.0, 1.5
+SMALL = ("finger", "metacarpal", "toe", "eye")
+ARMS = ("upperarm", "lowerarm", "wrist", "finger", "metacarpal", "clavicle", "shoulder")
+# (segment name, bones whose vertices it owns, head joint, tail joint), per side
+SEGMENTS = (("thigh", ("upperleg01", "upperleg02"), "upperleg01", "lowerleg01"),
+            ("shin", ("lowerleg01", "lowerleg02"), "lowerleg01", "foot"),
+            ("upper arm", ("upperarm01", "upperarm02"), "upperarm01", "lowerarm01"),
+            ("forearm", ("lowerarm01", "lowerarm02"), "lowerarm01", "wrist"))
+
+
+def _umeyama(src, dst):
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    a, b = src - mu_s, dst - mu_d
+    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+    R = U @ D @ Vt
+    s = np.trace(np.diag(S) @ D) / (a * a).sum(1).mean()
+    return lambda x: s * (np.asarray(x) - mu_s) @ R.T + mu_d
+
+
+def _dominant(model):
+    names = np.array([n.split(".")[0] for n in model.joint_names]).astype(str)
+    return names[np.asarray(model.weights).argmax(axis=1)]
+
+
+def compared_vertices(model, item):
+    """Tight-outfit body vertices (bool, body vertex count): no small features, nothing under a loose garment."""
+    nb = item["body_vertex_count"]
+    dom = _dominant(model)
+    keep = ~np.any([np.char.startswith(dom, b) for b in SMALL], axis=0)
+    if len(item["verts"]) > nb:        # garment sheets: drop the body inside their vertical span (not the arms)
+        g = item["verts"][nb:]
+        y = item["verts"][:nb, 1]
+        arm = np.any([np.char.startswith(dom, b) for b in ARMS], axis=0)
+        keep &= ~((y >= g[:, 1].min() - 0.03) & (y <= g[:, 1].max() + 0.01) & ~arm)
+    return keep
+
+
+def _line_distance(p, a, b):
+    d = (b - a) / np.linalg.norm(b - a)
+    v = p - a
+    return np.linalg.norm(v - np.dot(v, d) * d), v - np.dot(v, d) * d
+
+
+def rest_metrics(model, item, char):
+    """(mean cm, p95 cm, {segment: (distance to own bone cm, difference to the truth's offset cm)})."""
+    nb = item["body_vertex_count"]
+    shape = np.asarray(item["shape"], dtype=np.float64)
+    gt = model.forward(shape, rest_pose_rotations(model, shape, "A"))
+    keep = compared_vertices(model, item)
+    ours = np.asarray(char.rest_verts, dtype=np.float64)[:nb]
+    align = _umeyama(ours[keep], gt.verts[:nb][keep])
+    dev = np.linalg.norm(align(ours) - gt.verts[:nb], axis=1)[keep]
+    dom_full = np.array(model.joint_names)[np.asarray(model.weights).argmax(axis=1)].astype(str)
+    names = list(char.joint_names)
+    limbs = {}
+    for side in ("L", "R"):
+        for seg, bones, head, tail in SEGMENTS:
+            sel = np.isin(dom_full, [f"{b}.{side}" for b in bones]) & keep
+            if sel.sum() < 30:
+                continue
+            h, t = names.index(f"{head}.{side}"), names.index(f"{tail}.{side}")
+            d_ours, off_ours = _line_distance(align(ours[sel]).mean(0), *align(char.rest_joints[[h, t]]))
+            _, off_gt = _line_distance(gt.verts[sel].mean(0), gt.joints[h], gt.joints[t])
+            limbs[f"{seg}.{side}"] = (100 * d_ours, 100 * np.linalg.norm(off_ours - off_gt))
+    return 100 * dev.mean(), 100 * np.percentile(dev, 95), limbs
+
+
+@pytest.fixture(scope="module")
+def characters(rendered_photos):
+    out = []
+    for item in rendered_photos:
+        photo = load_photo(item["photo"])
+        rec = reconstruct_builtin(photo, detect_person(photo), {"texture": False})
+        out.append((item, rec, character_from_builtin(rec, {"rest_pose": "A"})))
+    return out
+
+
+def test_rest_mesh_matches_the_ground_truth_rest_body(characters):
+    bad = []
+    for item, rec, char in characters:
+        mean, p95, _ = rest_metrics(rec.model, item, char)
+        if mean > MEAN_CM or p95 > P95_CM:
+            bad.append(f"{item['name']}: rest deviation mean {mean:.2f} cm, p95 {p95:.2f} cm")
+    assert not bad, "; ".join(bad)
+
+
+def test_rest_mesh_limbs_follow_their_bones(characters):
+    bad = []
+    for item, rec, char in characters:
+        _, _, limbs = rest_metrics(rec.model, item, char)
+        for seg, (d, vs_gt) in limbs.items():
+            if d > LIMB_CM or vs_gt > LIMB_VS_GT_CM:
+                bad.append(f"{item['name']} {seg}: centroid {d:.2f} cm off its bone ({vs_gt:.2f} cm vs truth)")
+    assert not bad, "; ".join(bad)
