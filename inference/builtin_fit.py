@@ -792,8 +792,9 @@ def _landmark_names():
 # Limb segments re-posed against the silhouette-shaped surface, parents first: (rotated bone, bones whose vertices
 # the segment owns). Their rotation is what explains a limb's shift in the photo; left to the surface step as
 # vertex offsets, un-posing would keep it as a limb bent away from its bone in the rest mesh.
-LIMB_SEGMENTS = tuple((f"{b}.{s}", (f"{b}.{s}", f"{b[:-1]}2.{s}"))
-                      for s in ("L", "R") for b in ("upperleg01", "lowerleg01", "upperarm01", "lowerarm01"))
+LIMB_SEGMENTS = tuple((f"{b}.{s}", (f"{b}.{s}", f"{b[:-1]}2.{s}") if b[-1] == "1" else (f"{b}.{s}",))
+                      for s in ("L", "R")
+                      for b in ("upperleg01", "lowerleg01", "foot", "upperarm01", "lowerarm01", "wrist"))
 LIMB_MAX_DEG = 25.0      # largest correction of one segment
 LIMB_LOOSE_M = 0.03      # outward growth above this (a loose garment) counts less in the limb's rotation
 

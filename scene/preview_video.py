@@ -177,7 +177,8 @@ def _new_material(name, colour, added):
     mat = bpy.data.materials.new(name)
     added.append((bpy.data.materials, mat))
     mat.diffuse_color = (*colour, 1.0)         # Workbench shows the viewport colour
-    mat.use_nodes = True
+    if bpy.app.version < (5, 0, 0):            # always node-based from 5.0 (the flag is deprecated)
+        mat.use_nodes = True
     bsdf = next((n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED"), None)
     if bsdf is not None:
         bsdf.inputs["Base Color"].default_value = (*colour, 1.0)
@@ -232,7 +233,8 @@ def _setup_scene(scene, engine, resolution, fps, added):
         scene.display.light_direction = LIGHT_DIRECTION
         scene.display.render_aa = "FXAA"
         return
-    world.use_nodes = True
+    if bpy.app.version < (5, 0, 0):
+        world.use_nodes = True
     bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
     bg.inputs["Color"].default_value = (*BACKGROUND, 1.0)
     bg.inputs["Strength"].default_value = 1.0
@@ -355,6 +357,34 @@ def render_preview_video(character_objects, out_path_stem, *, resolution=480, se
     """Render the preview video of a built character; returns
     ``dict(file, frames, frames_dir, seconds_per_frame, container, segments)``.
 
+    Synchronous; ``progress(fraction, stage)`` is called after each step (it may raise CancelledError to
+    stop: the scene is then restored and the temporary data removed). See ``preview_video_steps``.
+    """
+    steps = preview_video_steps(character_objects, out_path_stem, resolution=resolution,
+                                seconds_per_clip=seconds_per_clip, turntable_seconds=turntable_seconds, fps=fps,
+                                engine=engine, orbit_degrees_per_second=orbit_degrees_per_second, follow=follow,
+                                container=container)
+    try:
+        while True:
+            fraction, stage = next(steps)
+            if progress:
+                progress(fraction, stage)
+    except StopIteration as done:
+        return done.value
+    finally:
+        steps.close()
+
+
+def preview_video_steps(character_objects, out_path_stem, *, resolution=480, seconds_per_clip=None,
+                        turntable_seconds=2.0, fps=24, engine="WORKBENCH", orbit_degrees_per_second=20.0,
+                        follow=True, container="AUTO"):
+    """The preview as a generator of (fraction, stage) after each step, returning the result dict (see
+    ``render_preview_video``): a modal operator renders a frame per timer event and cancels with
+    ``close()``, which restores the character and removes the temporary scene.
+
+    The camera orbits at ``orbit_degrees_per_second`` during the clips (a full turn during the turntable) and,
+    with ``follow``, follows the body's smoothed centre; otherwise it looks at each segment's overall centre.
+
     ``character_objects``: a ``scene.assemble.CharacterObjects`` (collection, armature, mesh). The video is
     ``out_path_stem`` + ``.mp4`` / ``.webp`` / ``.gif`` (``container``: AUTO picks MP4 where Blender has FFmpeg),
     the frames ``<out_path_stem>_frames/frame_0001.png`` …. ``segments``: (name, first index, frame count).
@@ -439,8 +469,7 @@ def render_preview_video(character_objects, out_path_stem, *, resolution=480, se
                 _set_frame(scene, times[i])
                 boxes.append(_bbox(mesh, depsgraph))
             samples.append((idx, pick, np.array(boxes)))        # boxes: S×2×3
-            if progress:
-                progress(0.05 * (k + 1) / len(names), "Framing the preview")
+            yield 0.05 * (k + 1) / len(names), "Framing the preview"
         all_boxes = np.concatenate([b for _, _, b in filter(None, samples)])
         ground_z = float(all_boxes[:, 0, 2].min())
         top_z = float(all_boxes[:, 1, 2].max())
@@ -493,10 +522,8 @@ def render_preview_video(character_objects, out_path_stem, *, resolution=480, se
             bpy.ops.render.render(write_still=True, scene=scene.name)
             t_render += time.perf_counter() - t0
             paths.append(path)
-            if progress:
-                progress(0.05 + 0.9 * (i + 1) / n, f"Rendering frame {i + 1} of {n}")
-        if progress:
-            progress(0.96, "Writing the video")
+            yield 0.05 + 0.9 * (i + 1) / n, f"Rendered frame {i + 1} of {n}"
+        yield 0.96, "Writing the video"
         if container == "MP4":
             _encode_mp4(paths, out_path, fps, resolution, added)
         else:
@@ -509,7 +536,5 @@ def render_preview_video(character_objects, out_path_stem, *, resolution=480, se
             except (ReferenceError, RuntimeError):
                 pass
         bpy.context.view_layer.update()
-    if progress:
-        progress(1.0, "Preview video written")
     return dict(file=out_path, frames=n, frames_dir=frames_dir, seconds_per_frame=t_render / n,
                 container=container, segments=segments)

@@ -56,8 +56,13 @@ def batch_run(rendered_photos, tmp_path_factory):
     rng = np.random.default_rng(3)
     Image.fromarray((rng.random((512, 512, 3)) * 255).astype(np.uint8)).save(src / "noise.png")
     (src / "corrupt.jpg").write_bytes(b"\xff\xd8\xff\xe0" + os.urandom(300))
+    import bvh_writer
+
+    bvh = tmp_path_factory.mktemp("mocap") / "wave.bvh"
+    bvh_writer.write_bvh(str(bvh), bvh_writer.make_clip("mixamo", n_frames=10, fps=30.0))
     out = tmp_path_factory.mktemp("out")
-    proc = _charphoto("--input", src, "--output", out, "--format", "blend,glb,fbx", "--texture", "1024")
+    proc = _charphoto("--input", src, "--output", out, "--format", "blend,glb,fbx", "--texture", "1024",
+                      "--mocap", bvh)
     return src, out, proc
 
 
@@ -99,6 +104,8 @@ def test_glb_has_skin_texture_and_bones(batch_run, clean_scene):
     report = json.loads((out / "good" / "report.json").read_text())
     doc = _glb_json(glb)
     assert len(doc["skins"]) == 1 and len(doc["skins"][0]["joints"]) == report["bones"]
+    # the --mocap clip from its NLA track, and the photo pose (a one-frame clip) from its muted track
+    assert sorted(a["name"] for a in doc["animations"]) == ["Photo Pose", "wave"]
     assert doc["images"] and doc["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]
     import trimesh
 
@@ -162,6 +169,30 @@ def test_learned_path_without_models_fails_clearly(tmp_path, rendered_photos):
     assert "learned path" in line and "not found" in line
     assert "Traceback" not in proc.stdout + proc.stderr
     assert list(out.iterdir()) == []
+
+
+def test_mismatched_learned_model_is_named(tmp_path, addon, rendered_photos):
+    import importlib
+
+    registry = importlib.import_module(addon.__name__ + ".inference.model_registry")
+    models = tmp_path / "models"
+    models.mkdir()
+    bad = registry.LEARNED_MODELS[0].filename
+    (models / bad).write_bytes(b"\x08\x07not really onnx")
+    proc = _charphoto("--input", _photo(rendered_photos, "a_pose_average")["photo"], "--output", tmp_path / "o",
+                      "--path", "learned", "--models-dir", models)
+    assert proc.returncode == 1
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("FAILED"))
+    assert f"{bad}: not a readable ONNX model" in line, line
+
+
+def test_unsupported_format_is_one_clear_line(tmp_path):
+    gif = tmp_path / "person.gif"
+    Image.fromarray(np.zeros((300, 200, 3), np.uint8)).save(gif)
+    proc = _charphoto("--input", gif, "--output", tmp_path / "o")
+    assert proc.returncode == 1
+    assert "FAILED person.gif" in proc.stdout and "not a supported photo type" in proc.stdout
+    assert "Traceback" not in proc.stdout + proc.stderr
 
 
 # -- the operators in the running Blender ------------------------------------------------------------

@@ -15,10 +15,12 @@ Thresholds, and why:
   a rest mesh that keeps the photo's pose errors as offsets shows them here as several cm over a whole limb (the
   walking leg's 8 cm drags), while honest shape error (build from one view) stays around 1 cm on average.
 - limb following: per arm/leg segment (upper/lower arm, thigh, shin), the centroid of the vertices the body model
-  assigns to that segment must lie within 2 cm of our own rest bone line, and within 1.5 cm of where the truth's
-  centroid lies relative to its bone (a limb is not centred on its bone exactly; the truth's own offset is ~1 cm).
-  A leg dragged off its bone by the surface step (crossing the other leg while the skeleton stands straight)
-  moves that centroid by several cm.
+  assigns to that segment, measured from our own rest bone line (perpendicular offset), must be within 1.25 cm of
+  the truth's centroid offset from its bone. The offset is compared, not its length alone: a limb is not centred on
+  its bone (the truth's own thigh and shin centroids sit 1.4-1.9 cm off the bone line, so a bare "≤ 2 cm from the
+  bone" would be met by the truth only just). A leg dragged off its bone by the surface step (crossing the other
+  leg while the skeleton stands straight) moves that offset by 2 cm and more (walking_slim_skirt before the fix:
+  thigh.R 2.1 cm, forearm.L 2.0, shin.L 1.9; after: ≤ 0.9 cm everywhere).
 """
 
 import numpy as np
@@ -30,7 +32,7 @@ from character_from_photo.inference.photo import load_photo
 from character_from_photo.rigging.unpose import rest_pose_rotations
 
 MEAN_CM, P95_CM = 1.5, 3.0
-LIMB_CM, LIMB_VS_GT_CM = 2.0, 1.5
+LIMB_VS_GT_CM = 1.25
 SMALL = ("finger", "metacarpal", "toe", "eye")
 ARMS = ("upperarm", "lowerarm", "wrist", "finger", "metacarpal", "clavicle", "shoulder")
 # (segment name, bones whose vertices it owns, head joint, tail joint), per side
@@ -122,6 +124,7 @@ def test_rest_mesh_limbs_follow_their_bones(characters):
     for item, rec, char in characters:
         _, _, limbs = rest_metrics(rec.model, item, char)
         for seg, (d, vs_gt) in limbs.items():
-            if d > LIMB_CM or vs_gt > LIMB_VS_GT_CM:
-                bad.append(f"{item['name']} {seg}: centroid {d:.2f} cm off its bone ({vs_gt:.2f} cm vs truth)")
+            if vs_gt > LIMB_VS_GT_CM:
+                bad.append(f"{item['name']} {seg}: centroid offset from its bone {vs_gt:.2f} cm from the truth's "
+                           f"(centroid {d:.2f} cm off the bone line)")
     assert not bad, "; ".join(bad)
