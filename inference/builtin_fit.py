@@ -33,6 +33,10 @@ Fit (a small ``scipy.optimize.least_squares`` problem with a batched, hand-vecto
    around the best) maximising the silhouette IoU with the mask, model pixels outside the mask counting
    ``OUTSIDE_PENALTY`` times (clothes only add).
 
+4. After the surface step (``builtin_path``), :func:`refine_limbs` turns each limb segment (thigh, shin, foot, upper
+   arm, forearm, hand; parents first) about its joint so the body follows the silhouette-shaped surface (weighted
+   Kabsch, loose-garment growth down-weighted, at most ``LIMB_MAX_DEG``).
+
 Numbers (``BodyFit.numbers``): ``reproj_px`` / ``reproj_pct`` (visibility-weighted mean 2D error, % of the person's
 height in the mask), ``silhouette_iou`` (body vs mask), ``visibility`` (mean, count ≥ 0.5, names of low ones).
 """

@@ -26,7 +26,13 @@ Entry points::
   (mean, n_visible, low: landmark names under 0.5), ``seen_fraction`` etc., timings, and ``warnings`` (list of
   sentences for the user when the fit looks poor).
 
-Options (a dict or ``pipeline.Options``; every key optional): ``focal_px`` (default: 0.9 × the photo's long side),
+Steps: fit (``builtin_fit.fit_body``) → surface (``builtin_surface.shape_surface``) → the limbs re-posed so the pose,
+not vertex offsets, explains where the surface put them (``builtin_fit.refine_limbs``; otherwise un-posing keeps a
+limb's photo-space drag as a limb bent off its straight rest bone) → the surface shaped again from that body →
+colours. ``fit`` is the refined one (its landmark numbers are the landmark fit's; ``limb_refine_deg`` says how far
+each segment turned).
+
+Options (a dict or ``pipeline.Options``; every key optional): ``refine_limbs`` (True), ``limb_resurface`` (True), ``focal_px`` (default: 0.9 × the photo's long side),
 ``shape_surface`` (True), ``texture`` (True), ``rest_pose`` ("A" or "T", for ``character_from_builtin``),
 ``surface`` / ``fit`` (dicts passed to ``builtin_surface.shape_surface`` / ``builtin_fit.fit_body``).
 """

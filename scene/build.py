@@ -269,17 +269,34 @@ def build_character(character, context, collection_name=None):
     arm_obj["charphoto_joint_names"] = json.dumps(list(character.joint_names))
     if character.photo_pose is not None:
         _photo_pose_action(arm_obj, character, f"{name} {PHOTO_POSE}")
+        reset_pose(arm_obj)
     context.view_layer.objects.active = arm_obj
     return arm_obj, mesh_obj
 
 
+def reset_pose(arm_obj):
+    """Put every pose bone back to its rest transform.
+
+    A muted NLA track no longer drives the bones, but whatever it last wrote stays in the pose bones'
+    channels: without this the "rest" character keeps the photo pose in the file and in exports.
+    """
+    for pb in arm_obj.pose.bones:  # tens of bones, not vertices
+        pb.location = (0.0, 0.0, 0.0)
+        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+        pb.rotation_euler = (0.0, 0.0, 0.0)
+        pb.rotation_axis_angle = (0.0, 0.0, 1.0, 0.0)
+        pb.scale = (1.0, 1.0, 1.0)
+
+
 def show_photo_pose(arm_obj, on=True):
-    """Unmute (or mute) the "Photo Pose" NLA track of a built character."""
+    """Unmute (or mute) the "Photo Pose" NLA track of a built character (muting returns it to rest)."""
     ad = arm_obj.animation_data
     track = ad.nla_tracks.get(PHOTO_POSE) if ad else None
     if track is None:
         return False
     track.mute = not on
+    if not on:
+        reset_pose(arm_obj)
     # NlaTrack.mute's RNA update does not rebuild the depsgraph relations, and with the track muted when
     # they were built the pose is then not re-evaluated after the animation (seen as a stale, random
     # result). Re-assigning the (empty) active action runs AnimData's dependency update, which does.

@@ -65,7 +65,8 @@ def render_preview(collection, photo_path, out_path, height=768):
 
     scene = bpy.data.scenes.new("CharPhoto Preview")
     world = bpy.data.worlds.new("CharPhoto Preview World")
-    tmpdir = tempfile.mkdtemp(prefix="charphoto-preview-")
+    # the intermediate frames go beside the output (a folder the user chose), never elsewhere
+    tmpdir = tempfile.mkdtemp(prefix=".charphoto-preview-", dir=os.path.dirname(os.path.abspath(out_path)))
     try:
         scene.collection.children.link(collection)
         world.color = (0.8, 0.8, 0.82)

@@ -136,7 +136,22 @@ def test_blend_holds_the_character(batch_run, clean_scene):
     assert tex.packed_file is not None and tex.size[0] == 1024
     cams = [o for o in bpy.data.objects if o.type == "CAMERA"]
     assert len(cams) == 1 and cams[0].data.background_images[0].image is not None
+    tracks = {t.name: t.mute for t in arms[0].animation_data.nla_tracks}
+    assert tracks == {"Photo Pose": True, "wave": False} and arms[0].animation_data.action is None
     bpy.ops.wm.read_homefile(use_empty=True)
+
+
+def _deviation_from_rest(mesh):
+    """Largest distance between the evaluated (deformed) mesh and its rest vertices."""
+    deps = bpy.context.evaluated_depsgraph_get()
+    ev = mesh.evaluated_get(deps)
+    me = ev.to_mesh()
+    posed = np.empty(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", posed)
+    ev.to_mesh_clear()
+    rest = np.empty(len(mesh.data.vertices) * 3)
+    mesh.data.vertices.foreach_get("co", rest)
+    return float(np.abs(posed - rest).max())
 
 
 def test_bad_arguments_exit_2(tmp_path, rendered_photos):
@@ -216,6 +231,7 @@ def test_add_operator_builds_at_the_cursor_selected_with_photo_camera(added_char
     assert kinds == ["ARMATURE", "CAMERA", "MESH"]
     mesh = next(o for o in coll.objects if o.type == "MESH")
     assert mesh.select_get() and mesh.parent == arm
+    assert _deviation_from_rest(mesh) < 1e-5  # in its rest pose, the Photo Pose track muted
     cam = next(o for o in coll.objects if o.type == "CAMERA")
     bg = cam.data.background_images[0]
     assert os.path.samefile(bpy.path.abspath(bg.image.filepath), added_character)
@@ -238,6 +254,9 @@ def test_sidebar_operators_rebake_mocap_export(added_character, tmp_path):
 
     arm = bpy.context.view_layer.objects.active
     mesh = next(o for o in arm.children if o.type == "MESH")
+    # the exporter evaluates every NLA track, the muted Photo Pose included: the rest pose must survive it
+    assert bpy.ops.charphoto.export_character(filepath=str(tmp_path / "rest.glb")) == {"FINISHED"}
+    assert _deviation_from_rest(mesh) < 1e-5
     assert bpy.ops.charphoto.rebake(size="2048") == {"FINISHED"}
     img = next(n.image for n in mesh.active_material.node_tree.nodes if n.type == "TEX_IMAGE")
     assert tuple(img.size) == (2048, 2048) and img.packed_file is not None

@@ -128,3 +128,34 @@ def test_rest_mesh_limbs_follow_their_bones(characters):
                 bad.append(f"{item['name']} {seg}: centroid offset from its bone {vs_gt:.2f} cm from the truth's "
                            f"(centroid {d:.2f} cm off the bone line)")
     assert not bad, "; ".join(bad)
+
+
+def test_refine_limbs_recovers_known_limb_rotations():
+    """Synthetic oracle: the body posed with known thigh / forearm rotations is the target surface; starting from
+    the unrotated limbs, ``refine_limbs`` turns them back to within a degree or two."""
+    from character_from_photo.inference import builtin_fit as bf
+    from character_from_photo.rigging.anny import load_anny
+    from character_from_photo.rigging import skinning
+
+    model = load_anny()
+    J = model.n_joints
+    names = list(model.joint_names)
+    shape = model.zero_shape()
+    trans = np.array([0.0, 0.05, -2.5])
+    start = np.tile(np.eye(3), (J, 1, 1))
+    truth = start.copy()
+    known = {"upperleg01.L": [0.25, 0.0, 0.1], "lowerleg01.R": [0.3, 0.0, 0.0], "lowerarm01.L": [0.0, 0.25, 0.0]}
+    for n, aa in known.items():
+        truth[names.index(n)] = skinning.rodrigues(np.array(aa))
+    target = model.forward(shape, truth, trans).verts
+    body = model.forward(shape, start, trans)
+    fit = bf.BodyFit(shape=shape, rotmats=start, translation=trans, camera=bf.default_camera(512, 512),
+                     verts=body.verts, joints=body.joints, faces=np.asarray(model.faces), model_points=np.zeros((0, 3)),
+                     landmark_ids=np.zeros(0, int))
+    new, report = bf.refine_limbs(fit, model, target)
+    for n in known:
+        j = names.index(n)
+        err = np.degrees(np.arccos(np.clip((np.trace(new.rotmats[j].T @ truth[j]) - 1) / 2, -1, 1)))
+        assert err < 2.0, (n, err, report)
+    d = np.linalg.norm(new.verts - target, axis=1)
+    assert d.mean() < 0.003 and np.allclose(new.verts, model.forward(shape, new.rotmats, trans).verts, atol=1e-6)
