@@ -3,7 +3,7 @@
     blender -b --factory-startup --python <extension folder>/batch.py -- \
         --input PHOTO_OR_FOLDER --output DIR [--format blend,glb,fbx] [--mocap FILE.bvh ...]
         [--path auto|builtin|learned] [--texture 2048] [--faces 40000] [--rest-pose A|T]
-        [--models-dir DIR] [--smpl FILE] [--threads N] [--photo-pose] [--no-preview]
+        [--models-dir DIR] [--smpl FILE] [--threads N] [--photo-pose] [--no-preview] [--preview-video]
 
 For each photo, ``DIR/<photo stem>/`` receives the requested files, ``preview.png`` (the photo beside the
 character seen from the front and from behind) and ``report.json``. One line per photo on stdout, a
@@ -50,6 +50,8 @@ def parse_args(argv):
     ap.add_argument("--threads", type=int, default=0)
     ap.add_argument("--photo-pose", action="store_true", help="leave the character in the photo's pose")
     ap.add_argument("--no-preview", action="store_true")
+    ap.add_argument("--preview-video", action="store_true",
+                    help="also write preview.mp4 (or .webp) and its frames: a rest-pose turntable, then each clip")
     ap.add_argument("--debug", action="store_true", help="print tracebacks of internal errors")
     args = ap.parse_args(argv)
     formats = [f.strip().lower() for f in args.format.split(",") if f.strip()]
@@ -128,7 +130,8 @@ def process_photo(pkg, photo, args, out_root):
         report = result.report
         t0 = time.perf_counter()
         files, warnings = scene_job.build_and_export(result.character, partial, args.formats, mocap=args.mocap,
-                                                     photo_pose=args.photo_pose, preview_picture=not args.no_preview)
+                                                     photo_pose=args.photo_pose, preview_picture=not args.no_preview,
+                                                     preview_video=args.preview_video)
         report["seconds"]["Building and exporting"] = round(time.perf_counter() - t0, 3)
         report["total_seconds"] = round(sum(report["seconds"].values()), 3)
         report["warnings"] += warnings

@@ -98,6 +98,9 @@ class CHARPHOTO_OT_preview_video(Operator, ExportHelper):
         return {"FINISHED"}
 
     def execute(self, context):
+        if not self.filepath:
+            self.report({"ERROR"}, "Choose where to save the preview video.")
+            return {"CANCELLED"}
         steps = self._make_steps(context)
         if not bpy.app.background and context.window is not None:
             return self._start_modal(context, steps)

@@ -7,7 +7,8 @@ import bpy
 from . import assemble, export, preview
 
 
-def build_and_export(character, out_dir, formats, mocap=(), photo_pose=False, preview_picture=True):
+def build_and_export(character, out_dir, formats, mocap=(), photo_pose=False, preview_picture=True,
+                     preview_video=False):
     """Build ``character`` in an empty scene and write the requested files into ``out_dir``.
 
     Returns (file names written, warnings). The texture is also saved as ``<name>_texture.png``
@@ -31,6 +32,11 @@ def build_and_export(character, out_dir, formats, mocap=(), photo_pose=False, pr
     if preview_picture:
         preview.render_preview(objs.collection, photo, os.path.join(out_dir, "preview.png"))
         files.append("preview.png")
+    if preview_video:
+        from .preview_video import render_preview_video
+
+        res = render_preview_video(objs, os.path.join(out_dir, "preview"), resolution=480)
+        files += [os.path.basename(res["file"]), os.path.basename(res["frames_dir"])]
     if "blend" in formats:
         # last, so the packed texture and every action are in it; relative paths stay valid beside it
         bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out_dir, f"{character.name}.blend"), compress=True)

@@ -200,6 +200,10 @@ def _ground(scene, location, radius, engine, added):
     scene.collection.objects.link(ob)
     if engine == "CYCLES":
         ob.is_shadow_catcher = True
+    elif engine == "EEVEE":          # a lit, visible floor: darker, so the sun does not burn it out
+        bsdf = next((nd for nd in me.materials[0].node_tree.nodes if nd.type == "BSDF_PRINCIPLED"), None)
+        if bsdf is not None:
+            bsdf.inputs["Base Color"].default_value = (0.35, 0.35, 0.36, 1.0)
     return ob
 
 
@@ -274,9 +278,26 @@ def _bbox(mesh_obj, depsgraph):
     return co.min(axis=0), co.max(axis=0)
 
 
-def _set_frame(scene, t):
-    f = int(math.floor(t + 1e-6))
-    scene.frame_set(f, subframe=float(min(max(t - f, 0.0), 0.999)))
+def _scene_frame(t):
+    """The scene frame shown for NLA time ``t`` (nearest: the render below takes whole frames)."""
+    return int(math.floor(t + 0.5))
+
+
+def _render_frame(scene, frame, path):
+    """Render ``scene`` at ``frame`` into ``path`` (PNG).
+
+    ``render.render(write_still=True, scene=...)`` evaluates the animation at the *context* scene's frame,
+    not at the given scene's, so a one-frame animation render of the temporary scene is used instead.
+    """
+    scene.frame_start = scene.frame_end = frame
+    scene.frame_current = frame
+    folder = os.path.dirname(path)
+    scene.render.filepath = os.path.join(folder, ".render_")
+    bpy.ops.render.render(animation=True, scene=scene.name)
+    made = os.path.join(folder, f".render_{frame:04d}.png")
+    if not os.path.isfile(made):
+        raise InputError(f"Blender rendered no frame into {folder} (is the folder writable?).")
+    os.replace(made, path)
 
 
 # --- encoding --------------------------------------------------------------------------------------
@@ -451,7 +472,6 @@ def preview_video_steps(character_objects, out_path_stem, *, resolution=480, sec
             for ob in {arm, mesh, *arm.children}:
                 scene.collection.objects.link(ob)
         _setup_scene(scene, engine, resolution, fps, added)
-        depsgraph = scene.view_layers[0].depsgraph
 
         # framing: the character's extent at sampled frames of each segment; the camera looks at the
         # (smoothed) centre of the body, or at the segment's overall centre without ``follow``
@@ -466,8 +486,8 @@ def preview_video_steps(character_objects, out_path_stem, *, resolution=480, sec
             pick = np.unique(np.linspace(0, len(idx) - 1, min(len(idx), 2 + len(idx) // 4)).round().astype(int))
             boxes = []
             for i in idx[pick]:
-                _set_frame(scene, times[i])
-                boxes.append(_bbox(mesh, depsgraph))
+                scene.frame_set(_scene_frame(times[i]))
+                boxes.append(_bbox(mesh, scene.view_layers[0].depsgraph))
             samples.append((idx, pick, np.array(boxes)))        # boxes: S×2×3
             yield 0.05 * (k + 1) / len(names), "Framing the preview"
         all_boxes = np.concatenate([b for _, _, b in filter(None, samples)])
@@ -514,12 +534,10 @@ def preview_video_steps(character_objects, out_path_stem, *, resolution=480, sec
             if k != current:
                 state.play(clips[k - 1][0] if k else None)
                 current = k
-            _set_frame(scene, times[i])
             cam.matrix_world = orbit_matrix(centres[i], float(distance[i]), float(angles[i]))
             path = os.path.join(frames_dir, FRAME_PATTERN.format(i + 1))
-            scene.render.filepath = path
             t0 = time.perf_counter()
-            bpy.ops.render.render(write_still=True, scene=scene.name)
+            _render_frame(scene, _scene_frame(times[i]), path)
             t_render += time.perf_counter() - t0
             paths.append(path)
             yield 0.05 + 0.9 * (i + 1) / n, f"Rendered frame {i + 1} of {n}"

@@ -5,7 +5,7 @@ Run:  .venv/bin/python tools/bench_builtin.py [--photo PATH] [--repeat 3]
 Without ``--photo`` it uses the fixture's 1024×1024 rendered photo ``a_pose_average`` (rendering it with Blender in
 a subprocess when it is not cached). Prints the one-off costs (Anny load + the fit's precomputed keypoint/blend-shape
 tables, once per Blender session) apart from the per-photo stages: person stage (issue 3's, for reference), fit,
-surface, texture.
+surface (with the limb refinement and second surface pass), texture.
 """
 
 import argparse
@@ -26,8 +26,8 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
     _package_alias()
-    from character_from_photo.inference import builtin_fit, builtin_surface, builtin_texture
-    from character_from_photo.inference.builtin_path import rigid_features
+    from character_from_photo.inference import builtin_fit
+    from character_from_photo.inference.builtin_path import reconstruct_builtin
     from character_from_photo.inference.person import detect_person
     from character_from_photo.inference.photo import load_photo
     from character_from_photo.rigging.anny import load_anny
@@ -48,7 +48,6 @@ def main(argv=None):
     t = time.perf_counter()
     builtin_fit._fit_model(model)
     t_pre = time.perf_counter() - t
-    rigid = rigid_features(model)
     print(f"one-off: Anny load {t_load:.2f} s, fit tables {t_pre:.2f} s")
 
     rows = []
@@ -56,24 +55,20 @@ def main(argv=None):
         t0 = time.perf_counter()
         person = detect_person(photo)
         t1 = time.perf_counter()
-        fit = builtin_fit.fit_body(person, model)
-        t2 = time.perf_counter()
-        surf = builtin_surface.shape_surface(fit.verts, fit.faces, person.mask, fit.camera, rigid=rigid)
-        t3 = time.perf_counter()
-        builtin_texture.texture_surface(surf.verts, fit.faces, photo.rgb, person.mask, fit.camera,
-                                        body_axes=fit.rotmats[0], pelvis=fit.joints[0])
-        t4 = time.perf_counter()
-        rows.append((t1 - t0, t2 - t1, t3 - t2, t4 - t3))
+        # the real entry point, so every step it runs (fit, surface, limb refinement, re-surface) is timed
+        rec = reconstruct_builtin(photo, person, {"model": model})
+        n = rec.numbers
+        rows.append((t1 - t0, n["fit_seconds"], n["surface_seconds"], n["texture_seconds"]))
     rows = np.array(rows)
     best = rows.min(axis=0)
     med = np.median(rows, axis=0)
-    for label, i in (("person stage", 0), ("fit", 1), ("surface", 2), ("texture", 3)):
-        print(f"{label:13s} median {med[i]:.2f} s  best {best[i]:.2f} s")
+    for label, i in (("person stage", 0), ("fit", 1), ("surface + limbs", 2), ("texture", 3)):
+        print(f"{label:16s} median {med[i]:.2f} s  best {best[i]:.2f} s")
     fs = rows[:, 1] + rows[:, 2]
     print(f"fit + surface: median {np.median(fs):.2f} s, best {fs.min():.2f} s (target ≤ 5 s) -> "
           f"{'OK' if np.median(fs) <= 5.0 else 'OVER'}")
-    print(f"fit numbers: reproj {fit.numbers['reproj_pct']:.2f}% of height, "
-          f"body IoU {fit.numbers['silhouette_iou']:.3f}, surface IoU {surf.numbers['surface_iou_after']:.3f}")
+    print(f"fit numbers: reproj {n['reproj_pct']:.2f}% of height, body IoU {n['body_iou']:.3f}, "
+          f"surface IoU {n['silhouette_iou']:.3f}")
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ class CHARPHOTO_PT_character(bpy.types.Panel):
             col.label(text=t.name, icon="NLA")
         layout.operator("charphoto.rebake", icon="TEXTURE")
         layout.operator("charphoto.export_character", icon="EXPORT")
+        layout.operator("charphoto.preview_video", icon="RENDER_ANIMATION")
 
 
 classes = (CHARPHOTO_PT_character,)

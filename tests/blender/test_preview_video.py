@@ -123,6 +123,20 @@ def _frames(folder):
     return np.stack([np.asarray(Image.open(os.path.join(folder, f)).convert("RGB"), np.float32) for f in files])
 
 
+def _played_frames(path, fps):
+    """The frames an animated WebP/GIF shows at ``fps``, read by Pillow (encoders merge identical consecutive
+    frames into one of longer duration, so each decoded frame is repeated for its duration)."""
+    out = []
+    with Image.open(path) as im:
+        for k in range(im.n_frames):
+            im.seek(k)
+            rgb = np.asarray(im.convert("RGB"), np.float32)      # loads the frame, and its duration
+            repeat = im.info["duration"] * fps / 1000.0
+            assert abs(repeat - round(repeat)) < 0.2, im.info["duration"]
+            out += [rgb] * int(round(repeat))
+    return np.stack(out)
+
+
 def _evaluated(build, mesh):
     dg = bpy.context.evaluated_depsgraph_get()
     dg.update()
@@ -167,12 +181,15 @@ def test_preview_video_plays_the_clips_and_leaves_the_scene_alone(addon, charact
             bpy.data.movieclips.remove(clip)
     else:
         with Image.open(res["file"]) as im:
-            assert im.n_frames == n and im.size == (RES, RES) and im.is_animated
+            assert im.size == (RES, RES) and im.is_animated
+        played = _played_frames(res["file"], FPS)
+        assert len(played) == n
 
     frames = _frames(res["frames_dir"])
     assert frames.shape == (n, RES, RES, 3)
+    if want != "MP4":   # the video shows the rendered frames, in order (lossy WebP: small differences)
+        assert np.abs(played - frames).mean(axis=(1, 2, 3)).max() < 3.0
     diff = np.abs(np.diff(frames, axis=0)).mean(axis=(1, 2, 3))      # frame k → k+1
-    print("DIFF", np.round(diff, 3).tolist(), res["segments"])
     # turntable: the camera goes round the rest pose
     assert (diff[: turn - 1] > 0.5).all(), diff[:turn]
     # held clip, still camera: preview frame j shows BVH frame 2j; identical poses while 2j < HOLD
@@ -202,7 +219,8 @@ def test_operator_poll_and_run(addon, character, tmp_path):
         assert bpy.ops.charphoto.preview_video(filepath=str(out), video_format="GIF", resolution=64, fps=8,
                                                turntable_seconds=0.25, seconds_per_clip=0.25) == {"FINISHED"}
         with Image.open(out) as im:
-            assert im.n_frames == 2 + 2 + 2 and im.size == (64, 64)
+            assert im.size == (64, 64)
+        assert len(_played_frames(out, 8)) == 2 + 2 + 2
         assert len(os.listdir(tmp_path / "op_preview_frames")) == 6
         assert [(t.name, t.mute, t.is_solo) for t in arm.animation_data.nla_tracks] == flags
     finally:

@@ -62,7 +62,7 @@ def batch_run(rendered_photos, tmp_path_factory):
     bvh_writer.write_bvh(str(bvh), bvh_writer.make_clip("mixamo", n_frames=10, fps=30.0))
     out = tmp_path_factory.mktemp("out")
     proc = _charphoto("--input", src, "--output", out, "--format", "blend,glb,fbx", "--texture", "1024",
-                      "--mocap", bvh)
+                      "--mocap", bvh, "--preview-video")
     return src, out, proc
 
 
@@ -94,6 +94,8 @@ def test_report_and_files(batch_run):
     assert 0.85 <= report["silhouette_iou"] <= 1.0
     for name in ("good.blend", "good.glb", "good.fbx", "preview.png", "good_texture.png", "report.json"):
         assert name in report["files"] and (out / "good" / name).is_file(), name
+    video = next(f for f in report["files"] if f.startswith("preview.") and f != "preview.png")
+    assert (out / "good" / video).stat().st_size > 10000  # --preview-video: named in the report, written
     prev = Image.open(out / "good" / "preview.png")
     assert prev.width > 2 * prev.height  # photo | front | back
 
