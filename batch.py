@@ -13,6 +13,7 @@ exist, so a failed photo leaves nothing behind. ``tools/charphoto`` runs this wi
 """
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -27,6 +28,30 @@ FORMATS = ("blend", "glb", "fbx")
 
 class _ArgumentError(Exception):
     pass
+
+
+@contextlib.contextmanager
+def _quiet(enabled=True):
+    """Silence what Blender and its exporters print (render lines, GL notices, exporter logs) at the file
+    descriptor level, so the batch's own one line per photo stays readable; ``--debug`` keeps it all."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in saved + [devnull]:
+            os.close(fd)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -126,12 +151,15 @@ def process_photo(pkg, photo, args, out_root):
     final = os.path.join(out_root, stem)
     partial = tempfile.mkdtemp(prefix=f".{stem}.partial-", dir=out_root)
     try:
-        result = pipeline.run(photo, options)
+        with _quiet(not args.debug):
+            result = pipeline.run(photo, options)
         report = result.report
         t0 = time.perf_counter()
-        files, warnings = scene_job.build_and_export(result.character, partial, args.formats, mocap=args.mocap,
-                                                     photo_pose=args.photo_pose, preview_picture=not args.no_preview,
-                                                     preview_video=args.preview_video)
+        with _quiet(not args.debug):
+            files, warnings = scene_job.build_and_export(result.character, partial, args.formats, mocap=args.mocap,
+                                                         photo_pose=args.photo_pose,
+                                                         preview_picture=not args.no_preview,
+                                                         preview_video=args.preview_video)
         report["seconds"]["Building and exporting"] = round(time.perf_counter() - t0, 3)
         report["total_seconds"] = round(sum(report["seconds"].values()), 3)
         report["warnings"] += warnings
@@ -160,7 +188,8 @@ def main(argv=None):
         print(f"charphoto: error: {err}", flush=True)
         return 2
 
-    pkg = enable_extension()
+    with _quiet("--debug" not in argv):
+        pkg = enable_extension()
     errors = __import__(pkg.__name__ + ".errors", fromlist=["CharPhotoError"])
     done, failed = 0, 0
     t_all = time.perf_counter()
