@@ -13,6 +13,7 @@ exist, so a failed photo leaves nothing behind. ``tools/charphoto`` runs this wi
 """
 
 import argparse
+import atexit
 import contextlib
 import json
 import os
@@ -128,13 +129,32 @@ def enable_extension():
             if repo.enabled and os.path.normpath(repo.directory) == os.path.normpath(parent):
                 module = f"bl_ext.{repo.module}.{EXT_ID}"
     if module is None:
-        dev_repo = tempfile.mkdtemp(prefix="charphoto-repo-")
+        # a development tree: a throw-away repository under Blender's own user extension folder
+        base = bpy.utils.user_resource("EXTENSIONS", path=".charphoto_batch", create=True)
+        dev_repo = tempfile.mkdtemp(prefix="repo-", dir=base)
         os.symlink(here, os.path.join(dev_repo, EXT_ID), target_is_directory=True)
-        repos.new(name="charphoto_batch", module="charphoto_batch", custom_directory=dev_repo, source="USER")
+        repo = repos.new(name="charphoto_batch", module="charphoto_batch", custom_directory=dev_repo, source="USER")
         module = f"bl_ext.charphoto_batch.{EXT_ID}"
+
+        def _cleanup():
+            try:
+                repos.remove(repo)
+            except (ReferenceError, RuntimeError):
+                pass
+            shutil.rmtree(dev_repo, ignore_errors=True)
+
+        atexit.register(_cleanup)
     if module not in bpy.context.preferences.addons:
         bpy.ops.preferences.addon_enable(module=module)
     return sys.modules[module]
+
+
+def _check_replaceable(folder, errors):
+    """Only a folder this batch wrote before (it holds our report.json) is ever replaced."""
+    if not (os.path.isdir(folder) and not os.path.islink(folder)
+            and os.path.isfile(os.path.join(folder, "report.json"))):
+        raise errors.InputError(f"{folder} already exists and is not an earlier result of this batch: "
+                                "choose another --output folder or move it away.")
 
 
 def process_photo(pkg, photo, args, out_root):
@@ -142,6 +162,7 @@ def process_photo(pkg, photo, args, out_root):
     import importlib
 
     pipeline = importlib.import_module(pkg.__name__ + ".pipeline")
+    errors = importlib.import_module(pkg.__name__ + ".errors")
     scene_job = importlib.import_module(pkg.__name__ + ".scene.job")
 
     options = pipeline.Options(texture_size=args.texture, target_faces=args.faces, rest_pose=args.rest_pose,
@@ -149,6 +170,8 @@ def process_photo(pkg, photo, args, out_root):
                                threads=args.threads)
     stem = os.path.splitext(os.path.basename(photo))[0]
     final = os.path.join(out_root, stem)
+    if os.path.lexists(final):
+        _check_replaceable(final, errors)  # before the work, so a refusal costs nothing
     partial = tempfile.mkdtemp(prefix=f".{stem}.partial-", dir=out_root)
     try:
         with _quiet(not args.debug):
@@ -166,7 +189,8 @@ def process_photo(pkg, photo, args, out_root):
         report["files"] = sorted(files + ["report.json"])
         with open(os.path.join(partial, "report.json"), "w", encoding="utf-8") as f:
             json.dump(report, f, indent=2)
-        if os.path.exists(final):
+        if os.path.lexists(final):
+            _check_replaceable(final, errors)
             shutil.rmtree(final)
         os.replace(partial, final)
         return report
@@ -193,9 +217,17 @@ def main(argv=None):
     errors = __import__(pkg.__name__ + ".errors", fromlist=["CharPhotoError"])
     done, failed = 0, 0
     t_all = time.perf_counter()
+    seen_stems = {}
     for photo in photos:
         name = os.path.basename(photo)
         t0 = time.perf_counter()
+        stem = os.path.splitext(name)[0]
+        if stem in seen_stems:
+            failed += 1
+            print(f"FAILED {name}: its output folder '{stem}' is already used by {seen_stems[stem]}; "
+                  "rename one of the photos.", flush=True)
+            continue
+        seen_stems[stem] = name
         try:
             report = process_photo(pkg, photo, args, args.output)
         except errors.CharPhotoError as err:

@@ -818,7 +818,7 @@ def refine_limbs(fit, model, surface_verts, max_deg=LIMB_MAX_DEG):
     rotmats = np.array(fit.rotmats, dtype=np.float64)
     verts, joints, A = fm.posed(fit.shape, rotmats, fit.translation)
     faces = np.asarray(fit.faces)
-    from .builtin_surface import vertex_normals
+    from ..rigging.mesh import vertex_normals
     N = vertex_normals(verts, faces)
     growth = np.einsum("vc,vc->v", target - verts, N)
     loose = 1.0 / (1.0 + (np.maximum(growth, 0.0) / LIMB_LOOSE_M) ** 2)

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..errors import CancelledError
 from .builtin_fit import downscale_mask, iou, project, rasterize, unproject_offset
+from ..rigging.mesh import vertex_normals
 
 WORK_SIDE = 640          # long side of the working raster
 ROUNDS = 4
@@ -50,16 +51,6 @@ class ClothedSurface:
     faces: np.ndarray            # (F, 3)
     displacement: np.ndarray     # (V, 3) verts - body verts
     numbers: dict = field(default_factory=dict)
-
-
-def vertex_normals(verts, faces):
-    v = np.asarray(verts, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
 
 def laplacian(faces, n, stiffness=None):

@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .builtin_fit import project, rasterize
-from .builtin_surface import laplacian, vertex_normals
+from ..rigging.mesh import vertex_normals
+from .builtin_surface import laplacian
 
 MAX_RASTER = 2048       # long side of the visibility raster
 DEPTH_TOL = 0.012       # metres behind the z-buffer's front surface still counted as seen

@@ -116,6 +116,9 @@ class CHARPHOTO_OT_add_character(Operator, ImportHelper):
         except CharPhotoError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
+        except Exception as err:  # a bug of ours: one clear line, not a traceback (the scene is already clean)
+            self.report({"ERROR"}, f"Internal error ({type(err).__name__}: {err}); please report it.")
+            return {"CANCELLED"}
 
     # -- modal (UI) ---------------------------------------------------------------------------------
     def _start_modal(self, context, options):
@@ -174,6 +177,9 @@ class CHARPHOTO_OT_add_character(Operator, ImportHelper):
             return self._finish(context, job.result)
         except CharPhotoError as err:
             self.report({"ERROR"}, str(err))
+            return {"CANCELLED"}
+        except Exception as err:  # a bug of ours: one clear line, not a traceback
+            self.report({"ERROR"}, f"Internal error ({type(err).__name__}: {err}); please report it.")
             return {"CANCELLED"}
 
     def cancel(self, context):

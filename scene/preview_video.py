@@ -333,7 +333,8 @@ def _encode_mp4(frame_paths, out_path, fps, resolution, added):
     ff.constant_rate_factor = "HIGH"
     ff.ffmpeg_preset = "GOOD"
     ff.audio_codec = "NONE"
-    tmpdir = tempfile.mkdtemp(prefix="charphoto-video-")
+    # beside the output: the user chose that folder (nothing goes to the system temp directory)
+    tmpdir = tempfile.mkdtemp(prefix=".charphoto-video-", dir=os.path.dirname(os.path.abspath(out_path)))
     try:
         r.filepath = os.path.join(tmpdir, "preview")
         bpy.ops.render.render(animation=True, scene=enc.name)

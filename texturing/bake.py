@@ -26,7 +26,8 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import InputError
-from .decimate import linear_to_srgb, srgb_to_linear, vertex_normals
+from ..rigging.mesh import vertex_normals
+from .decimate import linear_to_srgb, srgb_to_linear
 
 VALID_SIZES = (256, 512, 1024, 2048, 4096)
 _BATCH_TEXELS = 1 << 21

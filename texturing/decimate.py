@@ -18,6 +18,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
+from ..rigging.mesh import vertex_normals
 from ..rigging.weights import closest_points_on_triangles
 
 DEFAULT_TARGET_FACES = 40000
@@ -49,16 +50,6 @@ def linear_to_srgb(c):
 
 
 # ---------------------------------------------------------------------------------- surface queries
-
-
-def vertex_normals(verts, faces):
-    """Area-weighted vertex normals (V, 3), unit length (zero for isolated vertices)."""
-    tri = verts[faces]
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # length = 2 * area
-    idx = np.asarray(faces).reshape(-1)
-    vn = np.stack([np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=len(verts)) for c in range(3)], 1)
-    n = np.linalg.norm(vn, axis=1, keepdims=True)
-    return vn / np.maximum(n, 1e-30)
 
 
 def closest_points_on_mesh(points, verts, faces, point_normals=None, k=12, chunk=65536):

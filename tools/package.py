@@ -121,19 +121,32 @@ def _wheel_fits(path, tags):
     return any(t in plat.split(".") for t in tags)
 
 
+def source_files():
+    """The files that make up the extension: what git tracks (so a developer's untracked folders never
+    ship), less the top-level entries that are development-only."""
+    try:
+        out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
+        files = [f for f in out.decode().split("\0") if f]
+    except (OSError, subprocess.CalledProcessError):
+        raise PackageError("the package is built from the files git tracks, but git ls-files failed here") from None
+    keep = []
+    for f in files:
+        top = f.split("/", 1)[0]
+        if top in STAGE_SKIP or top.startswith(".") or top in ("Makefile", "README.md") or f == "blender_manifest.toml":
+            continue
+        if os.path.isfile(os.path.join(ROOT, f)):
+            keep.append(f)
+    return keep
+
+
 def stage_source(stage, manifest_path, platform, wheels):
     if os.path.exists(stage):
         shutil.rmtree(stage)
     os.makedirs(stage)
-    for entry in os.listdir(ROOT):
-        if entry in STAGE_SKIP or entry.startswith(".venv") or entry == "blender_manifest.toml":
-            continue
-        src = os.path.join(ROOT, entry)
-        dst = os.path.join(stage, entry)
-        if os.path.isdir(src):
-            shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-        elif entry.endswith((".py", ".txt", ".md", ".toml", ".json")) or entry in ("LICENSE", "NOTICE"):
-            shutil.copy2(src, dst)
+    for rel in source_files():
+        dst = os.path.join(stage, rel)
+        os.makedirs(os.path.dirname(dst), exist_ok=True)
+        shutil.copy2(os.path.join(ROOT, rel), dst)
     os.makedirs(os.path.join(stage, "wheels"))
     for w in wheels:
         shutil.copy2(w, os.path.join(stage, "wheels"))

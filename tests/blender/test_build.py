@@ -44,8 +44,6 @@ def character(addon, repo_root):
 
 @pytest.fixture(scope="module")
 def anny_character(addon, repo_root):
-    if not (repo_root / "rigging" / "anny.py").exists() or not (repo_root / "assets" / "anny").is_dir():
-        pytest.skip("the Anny body model is not in this checkout")
     anny = _mod(addon, "rigging.anny")
     model = anny.load_anny()
     return _character_from(addon, model, model.zero_shape(), "Anny", "anny")

@@ -41,6 +41,7 @@ def test_zip_installs_through_blenders_extension_machinery(linux_zip, tmp_path):
     assert "onnxruntime" in res["wheel_site_entries"] and "numpy" not in res["wheel_site_entries"]
     assert res["isolated_import"].startswith("1.18.1 " + str(tmp_path)), res["isolated_import"]
     assert not res["after_disable_operator"] and res["after_disable_menu_entry"] == 0
+    assert {"assets/anny/anny.npz", "assets/blazepose/pose_landmark_full.onnx"} <= set(res["verified_assets"])
 
 
 def test_zip_leaves_out_dev_files(linux_zip):
@@ -52,6 +53,9 @@ def test_zip_leaves_out_dev_files(linux_zip):
         assert not any(n.startswith(prefix) for n in names), prefix
     wheels = [n for n in names if n.startswith("wheels/")]
     assert wheels and not any("numpy" in w for w in wheels)
+    for shipped in ("assets/anny/PROVENANCE.json", "assets/blazepose/PROVENANCE.json", "licenses/Apache-2.0.txt",
+                    "licenses/CC0-1.0.md", "licenses/NOTICE"):
+        assert shipped in names, shipped
 
 
 def test_broken_manifest_is_named(tmp_path):

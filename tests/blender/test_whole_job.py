@@ -203,6 +203,28 @@ def test_mismatched_learned_model_is_named(tmp_path, addon, rendered_photos):
     assert f"{bad}: not a readable ONNX model" in line, line
 
 
+def test_output_never_replaces_a_folder_it_did_not_write(tmp_path, rendered_photos):
+    photo = tmp_path / "me.png"
+    shutil.copy(_photo(rendered_photos, "a_pose_average")["photo"], photo)
+    out = tmp_path / "o"
+    (out / "me").mkdir(parents=True)
+    (out / "me" / "thesis.txt").write_text("precious")
+    proc = _charphoto("--input", photo, "--output", out, "--no-preview")
+    assert proc.returncode == 1 and "already exists and is not an earlier result" in proc.stdout
+    assert (out / "me" / "thesis.txt").read_text() == "precious"
+    assert sorted(p.name for p in out.iterdir()) == ["me"]
+
+
+def test_photos_with_the_same_stem_do_not_overwrite_each_other(tmp_path):
+    src = tmp_path / "in"
+    src.mkdir()
+    Image.fromarray(np.zeros((300, 200, 3), np.uint8)).save(src / "a.jpg")
+    Image.fromarray(np.zeros((300, 200, 3), np.uint8)).save(src / "a.png")
+    proc = _charphoto("--input", src, "--output", tmp_path / "o")
+    assert proc.returncode == 1
+    assert "FAILED a.png: its output folder 'a' is already used by a.jpg" in proc.stdout
+
+
 def test_unsupported_format_is_one_clear_line(tmp_path):
     gif = tmp_path / "person.gif"
     Image.fromarray(np.zeros((300, 200, 3), np.uint8)).save(gif)

@@ -13,10 +13,7 @@ from blazepose_reference import TFLiteBlazePose, reference_tflite  # noqa: E402
 from character_from_photo.inference import blazepose as bp  # noqa: E402
 from character_from_photo.inference import person  # noqa: E402
 
-try:
-    from photo_fixture import rendered_photos  # noqa: F401  (session fixture: tests/fixtures/photo_fixture.py)
-except ImportError:  # the renderer lands separately
-    rendered_photos = None
+from photo_fixture import rendered_photos  # noqa: F401  (session fixture: tests/fixtures/photo_fixture.py)
 
 LANDMARK_TOL_PX = 0.5
 MIN_IOU = 0.99
@@ -77,7 +74,6 @@ def test_decoding_matches_raw_tflite(models):
     assert 0.0 <= out.pose_flag <= 1.0
 
 
-@pytest.mark.skipif(rendered_photos is None, reason="tests/fixtures/photo_fixture.py (rendered photos) not present yet")
 def test_onnx_matches_tflite_on_rendered_photos(models, rendered_photos):  # noqa: F811
     onnx_model, ref = models
     from character_from_photo.inference.photo import load_photo

@@ -25,13 +25,11 @@ def targets():
     if HAS_ANNY:
         out["default"] = W.mpfb_target("default")
         out["game_engine"] = W.mpfb_target("game_engine")
-    try:  # the built-in rig itself (rigging/anny.py, 104 bones of the MPFB2 default skeleton)
-        from character_from_photo.rigging import anny
-        model = anny.load_anny()
-        _, heads, tails, _ = model.rest_state(model.zero_shape())
-        out["builtin"] = W.TargetRig(list(model.joint_names), np.asarray(model.parents), heads, tails)
-    except Exception as err:  # noqa: BLE001 - the built-in assets are another issue's; report why
-        out["builtin_missing"] = str(err)
+    # the built-in rig itself (rigging/anny.py, 104 bones of the MPFB2 default skeleton), always shipped
+    from character_from_photo.rigging import anny
+    model = anny.load_anny()
+    _, heads, tails, _ = model.rest_state(model.zero_shape())
+    out["builtin"] = W.TargetRig(list(model.joint_names), np.asarray(model.parents), heads, tails)
     return out
 
 
@@ -177,7 +175,7 @@ CASES = [  # convention, pose, facing, channel orders, source fps, scene fps
 @pytest.mark.parametrize("conv,pose,facing,orders,src_fps,fps", CASES)
 def test_retarget_bone_directions(targets, rig_name, conv, pose, facing, orders, src_fps, fps):
     if rig_name not in targets:
-        pytest.skip(targets.get("builtin_missing", "anny data not installed"))
+        pytest.skip("the MPFB2 reference rigs need the anny package (oracle tier)")
     rig = targets[rig_name]
     roles = TARGET_ROLES["default" if rig_name == "builtin" else rig_name]
     w = W.make_clip(conv, pose=pose, n_frames=src_fps // 2 + 1, fps=src_fps, orders=orders, facing=facing, seed=7)
@@ -272,7 +270,7 @@ def test_unmappable_skeleton_is_an_input_error(targets):
 def test_builtin_rig_is_mapped_by_its_own_names(targets):
     """The built-in rig (rigging/anny.py) is recognised by name, every role found on the right bone."""
     if "builtin" not in targets:
-        pytest.skip(targets.get("builtin_missing", "anny data not installed"))
+        pytest.skip("the MPFB2 reference rigs need the anny package (oracle tier)")
     roles, conv = retarget.assign_roles(retarget.Skeleton.from_character(targets["builtin"]))
     assert conv == "anny"
     names = targets["builtin"].joint_names
@@ -294,7 +292,7 @@ def test_fallback_recovers_roles_of_renamed_sources(conv, pose):
 @pytest.mark.parametrize("rig_name", ["smpl", "builtin", "default", "game_engine"])
 def test_fallback_recovers_roles_of_renamed_rigs(targets, rig_name):
     if rig_name not in targets:
-        pytest.skip(targets.get("builtin_missing", "anny data not installed"))
+        pytest.skip("the MPFB2 reference rigs need the anny package (oracle tier)")
     rig = targets[rig_name]
     skel = retarget.Skeleton.from_character(rig)
     skel.names = [f"bone{i:03d}" for i in range(len(skel.names))]

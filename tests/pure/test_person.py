@@ -15,14 +15,7 @@ from character_from_photo.inference import blazepose as bp
 from character_from_photo.inference import person
 from character_from_photo.inference.photo import load_photo
 
-try:
-    from photo_fixture import rendered_photos  # noqa: F401  (session fixture: tests/fixtures/photo_fixture.py)
-except ImportError:  # the renderer lands separately
-    rendered_photos = None
-
-needs_renders = pytest.mark.skipif(
-    rendered_photos is None, reason="tests/fixtures/photo_fixture.py (rendered photos) not present yet"
-)
+from photo_fixture import rendered_photos  # noqa: F401  (session fixture: tests/fixtures/photo_fixture.py)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MIN_MASK_IOU = 0.93
@@ -165,7 +158,6 @@ def detections(rendered_photos):  # noqa: F811
     return [(item, person.detect_person(str(item["photo"]))) for item in rendered_photos]
 
 
-@needs_renders
 def test_mask_iou_on_rendered_photos(detections):
     for item, res in detections:
         iou = _iou(res.mask, np.asarray(item["mask"], bool))
@@ -173,7 +165,6 @@ def test_mask_iou_on_rendered_photos(detections):
         assert iou >= MIN_MASK_IOU, f"{item['photo']}: mask IoU {iou:.4f}"
 
 
-@needs_renders
 def test_landmarks_on_rendered_photos(detections):
     for item, res in detections:
         gt = np.asarray(item["coco17"], np.float64)
@@ -188,7 +179,6 @@ def test_landmarks_on_rendered_photos(detections):
         assert 0.9 < span < 1.8
 
 
-@needs_renders
 def test_several_people_largest_is_used(tmp_path, rendered_photos):  # noqa: F811
     item = rendered_photos[0]
     img = Image.open(str(item["photo"])).convert("RGB")
@@ -206,7 +196,6 @@ def test_several_people_largest_is_used(tmp_path, rendered_photos):  # noqa: F81
     assert err <= MAX_LANDMARK_ERR
 
 
-@needs_renders
 def test_person_under_128px_is_too_small(tmp_path, rendered_photos):  # noqa: F811
     item = rendered_photos[0]
     img = Image.open(str(item["photo"])).convert("RGB")

@@ -86,8 +86,6 @@ def test_relative_rotations_compose(model):
 
 
 def test_anny_rest_poses_and_round_trip(repo_root):
-    if not (repo_root / "rigging" / "anny.py").exists() or not (repo_root / "assets" / "anny").is_dir():
-        pytest.skip("the Anny body model is not in this checkout")
     from character_from_photo.rigging import anny
 
     model = anny.load_anny()
