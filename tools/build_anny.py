@@ -55,6 +55,12 @@ VERSION = "0.6.2"
 WHEEL_NAME = f"anny-{VERSION}-py3-none-any.whl"
 WHEEL_SHA256 = "bad70bdc2be0dfa9880d60129c3a1339678f08f493184f637dc2825c3e27b8d2"
 LICENCE = "CC0-1.0 (MakeHuman assets) / Apache-2.0 (code)"
+
+
+def _source_licence(src):
+    """Which licence covers the part of an output that came from ``src`` (anny's own statement: its code
+    and cached data are Apache-2.0, the MPFB2/MakeHuman assets under data/mpfb2 are CC0)."""
+    return "CC0-1.0 (MPFB2 / MakeHuman asset)" if "/mpfb2/" in src else "Apache-2.0 (anny package data, NAVER)"
 DATA = "anny/data/"
 
 # Phenotype variations, in the package's order (anny/models/model_data.py, PHENOTYPE_VARIATIONS).
@@ -529,9 +535,13 @@ def build(wheel, out_dir):
         records.append(OrderedDict(
             file=fname, sha256=digest, source_package="anny", version=VERSION,
             source_file=main, source_sha256=sources[main], source_files=src_digest,
-            wheel_sha256=WHEEL_SHA256, licence=LICENCE))
+            wheel_sha256=WHEEL_SHA256, licence=LICENCE,
+            licence_by_source=OrderedDict((src, _source_licence(src)) for src in src_digest)))
     prov = OrderedDict(
         family="anny",
+        built_by="tools/build_anny.py (.venv, no torch)",
+        licence_texts=["licenses/CC0-1.0.md", "licenses/Apache-2.0.txt", "licenses/anny-LICENSE-header.txt",
+                       "licenses/NOTICE"],
         note=("Built by tools/build_anny.py from the anny 0.6.2 wheel without importing torch. Frame: metres, "
               "Y up, body facing +Z. The targets' digest hashes the sorted '<path> <sha256>' lines of every "
               "target read."),
