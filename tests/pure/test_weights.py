@@ -78,9 +78,17 @@ def test_closest_points_match_brute_force(model, posed):
 def test_transfer_at_body_vertices_reproduces_body_weights(model, posed):
     got = weights.transfer_weights(posed.verts, model.faces, model.weights, model.parents, posed.verts,
                                    model.faces, iterations=0, near=10, far=11)
-    ref_idx, ref_w = weights.prune(model.weights, 4)
-    np.testing.assert_allclose(weights.to_dense(got.indices, got.weights, 24),
-                               weights.to_dense(ref_idx, ref_w, 24), atol=1e-6)
+    # expected, computed here rather than by weights.prune: the 4 largest body weights, renormalised
+    top = np.argsort(-model.weights, axis=1)[:, :4]
+    expect = np.zeros_like(model.weights)
+    rows = np.arange(len(top))[:, None]
+    expect[rows, top] = model.weights[rows, top]
+    expect /= expect.sum(axis=1, keepdims=True)
+    srt = -np.sort(-model.weights, axis=1)
+    # rows whose 4th and 5th (non-zero) weights tie may keep either of them
+    clear = ~((srt[:, 3] - srt[:, 4] <= 1e-6) & (srt[:, 4] > 1e-9))
+    assert clear.mean() > 0.99
+    np.testing.assert_allclose(weights.to_dense(got.indices, got.weights, 24)[clear], expect[clear], atol=1e-6)
 
 
 def test_weights_are_normalised_and_sparse(model, posed):
