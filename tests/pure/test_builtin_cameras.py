@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import render_people as rp
-from builtin_eval import aligned_chamfer, polygon_silhouette
+from builtin_eval import aligned_chamfer, polygon_silhouette, zbuffer_raster
 from character_from_photo.inference import builtin_fit as bf
 from character_from_photo.inference.builtin_path import reconstruct_builtin
 from character_from_photo.inference.builtin_surface import vertex_normals
@@ -42,7 +42,7 @@ def _draw(model, case):
     p = verts @ R.T + t
     uv = p[:, :2] / p[:, 2:3] @ K[:2, :2].T + K[:2, 2]
     faces = model.faces
-    fid, bary, _ = bf.rasterize(uv, p[:, 2], faces, H, W)
+    fid, bary = zbuffer_raster(uv, p[:, 2], faces, H, W)      # independent of builtin_fit.rasterize
     shade = 0.55 + 0.45 * np.clip(-(vertex_normals(verts, faces) @ R.T)[:, 2], 0, 1)
     col = d["colours"] * shade[:, None]
     cov = fid >= 0
