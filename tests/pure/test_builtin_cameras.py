@@ -4,7 +4,9 @@ scene description (``render_people.build_case``: Anny posed and dressed, the gro
 with flat-shaded vertex colours; the ground-truth mask is filled triangle by triangle with skimage (independent of
 the raster under test).
 
-Targets asserted here: silhouette IoU ≥ 0.93, mean 2D joint error ≤ 2% of height, front PSNR ≥ 25 dB. The Chamfer
+Targets asserted here: silhouette IoU ≥ 0.93 and mean 2D joint error ≤ 2% of height. The texture's PSNR is only
+reported: resampling the photo through the estimated camera and comparing with the same photo cannot fail, so the
+texture target is asserted independently in tests/pure/test_builtin_path.py (true camera, turned views). The Chamfer
 distance is only reported (``-s``): the issue's 2 cm target is for the fixture's photos (tests/pure/
 test_builtin_path.py); from behind and at 45° BlazePose's depth errors give 3–6 cm.
 """
@@ -83,7 +85,7 @@ def test_other_cameras_and_builds(results):
         col = rec.sampler(pos, nrm / np.linalg.norm(nrm, axis=1, keepdims=True), None)
         psnr = 10 * np.log10(1.0 / np.mean((col - photo.rgb[sel]) ** 2))
         chamfer = aligned_chamfer(rec.verts, rec.faces, gt["verts"], gt["faces"])
-        print(f"{case['name']}: IoU {iou:.3f}, 2D {100 * err:.2f}%, PSNR {psnr:.1f} dB, Chamfer {100 * chamfer:.2f} cm")
+        print(f"{case['name']}: IoU {iou:.3f}, 2D {100 * err:.2f}%, PSNR (same camera, reported only) "
+              f"{psnr:.1f} dB, Chamfer {100 * chamfer:.2f} cm")
         assert iou >= 0.93, f"{case['name']}: IoU {iou:.3f}"
         assert err <= 0.02, f"{case['name']}: 2D error {100 * err:.2f}%"
-        assert psnr >= 25.0, f"{case['name']}: PSNR {psnr:.1f}"
