@@ -7,7 +7,7 @@ import bpy
 import numpy as np
 import pytest
 
-pytest.importorskip("onnx")  # the stand-in models are written with onnx (development venv)
+import onnx  # noqa: E402,F401  the stand-in models are written with onnx (both dev venvs have it)
 import learned_standins as S  # noqa: E402
 import synthetic_smpl  # noqa: E402
 

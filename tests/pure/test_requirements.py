@@ -41,7 +41,10 @@ def test_blender_versions_and_numpy():
     dev, dev45 = _pins(REQ / "dev.txt"), _pins(REQ / "dev-bpy45.txt")
     assert dev["bpy"] == "5.0.1" and dev45["bpy"].startswith("4.5.")
     assert int(dev["numpy"].split(".")[0]) < 2 and dev["numpy"] == dev45["numpy"]
-    assert {k: v for k, v in dev.items() if k != "bpy"} == {k: v for k, v in dev45.items() if k != "bpy"}
+    oracle = _pins(REQ / "oracle.txt")
+    base, base45 = ({k: v for k, v in d.items() if k != "bpy"} for d in (dev, dev45))
+    assert base.items() <= base45.items()  # Blender 4.5 runs on the same runtime and tools
+    assert base45.items() <= (base | oracle).items()  # and whatever else it has, .venv has at that pin
 
 
 def test_wheels_never_include_numpy_and_cover_the_runtime():
