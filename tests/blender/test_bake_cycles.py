@@ -1,10 +1,11 @@
 """Our texture bake against Blender's own Cycles bake, and the material/image the Blender layer builds.
 
 The oracle: Cycles bakes type EMIT from a colour attribute through an Emission shader, on the same mesh and
-UVs, into a float image (linear, no colour management), 16 samples per texel so its in-texel jitter averages
-to the texel centre. Tolerance: over texels whose 3x3 neighbourhood lies inside the UV triangles (edge
-texels depend on each rasteriser's edge rule), |ours - Cycles| in sRGB bytes has mean <= 0.5 and max <= 1.5
-(our image is quantised to bytes, Cycles' is float; measured: mean 0.25, max 0.87 on 4.5 and 5.0).
+UVs, 16 samples per texel so its in-texel jitter averages to the texel centre. The colours go in through
+Blender's own sRGB conversion (``color_srgb``) and come out of an sRGB byte image that Blender encodes, so the
+oracle shares no colour code with ours. Tolerance: over texels whose 3x3 neighbourhood lies inside the UV
+triangles (edge texels depend on each rasteriser's edge rule), |ours - Cycles| in sRGB bytes has mean <= 0.5
+and max <= 1.5 (both images are quantised to bytes).
 """
 
 import importlib
@@ -71,13 +72,14 @@ def sphere_setup(addon, clean_scene):
     return v, f, atlas, obj
 
 
-def _cycles_emit_bake(obj, col, decimate):
-    """Cycles' EMIT bake of the sRGB vertex colours ``col`` (as a linear FLOAT_COLOR attribute) into a float
-    image; returns (sRGB in byte units (H, W, 3), filled mask (H, W)), row 0 = top."""
+def _cycles_emit_bake(obj, col):
+    """Cycles' EMIT bake of the sRGB vertex colours ``col`` (given to Blender as sRGB, stored linear) into an sRGB
+    byte image; returns (sRGB in byte units (H, W, 3), filled mask (H, W)), row 0 = top."""
     me = obj.data
     attr = me.color_attributes.new(name="Col", type="FLOAT_COLOR", domain="POINT")
-    lin = np.concatenate([decimate.srgb_to_linear(col), np.ones((len(col), 1))], axis=1).astype(np.float32)
-    attr.data.foreach_set("color", lin.ravel())
+    # Blender's own sRGB → linear conversion (color_srgb), not ours: the oracle shares no colour code with us
+    srgb = np.concatenate([col, np.ones((len(col), 1))], axis=1).astype(np.float32)
+    attr.data.foreach_set("color_srgb", srgb.ravel())
 
     mat = bpy.data.materials.new("EmitBake")
     if mat.node_tree is None:
@@ -91,8 +93,9 @@ def _cycles_emit_bake(obj, col, decimate):
     links.new(vc.outputs["Color"], emit.inputs["Color"])
     emit.inputs["Strength"].default_value = 1.0
     links.new(emit.outputs["Emission"], out.inputs["Surface"])
-    target = bpy.data.images.new("CyclesBake", SIZE, SIZE, alpha=True, float_buffer=True)
-    target.colorspace_settings.name = "Non-Color"
+    # a byte image in sRGB: Blender encodes the baked linear radiance to sRGB bytes itself
+    target = bpy.data.images.new("CyclesBake", SIZE, SIZE, alpha=True, float_buffer=False)
+    target.colorspace_settings.name = "sRGB"
     tex = nodes.new("ShaderNodeTexImage")
     tex.image = target
     nodes.active = tex
@@ -112,8 +115,8 @@ def _cycles_emit_bake(obj, col, decimate):
 
     px = np.empty(SIZE * SIZE * 4, dtype=np.float32)
     target.pixels.foreach_get(px)
-    px = px.reshape(SIZE, SIZE, 4)[::-1]  # Blender rows run bottom-up
-    return decimate.linear_to_srgb(px[:, :, :3]) * 255.0, px[:, :, 3] > 0
+    px = px.reshape(SIZE, SIZE, 4)[::-1]  # Blender rows run bottom-up; byte images hold sRGB / 255
+    return px[:, :, :3] * 255.0, px[:, :, 3] > 0
 
 
 def _compare(ours, cyc, cyc_filled):
@@ -125,10 +128,11 @@ def _compare(ours, cyc, cyc_filled):
 
 def test_bake_matches_cycles_emit(addon, sphere_setup):
     v, f, atlas, obj = sphere_setup
-    bake, decimate = _core(addon, "bake"), _core(addon, "decimate")
+    bake = _core(addon, "bake")
     col = _colors(v)
     ours = bake.bake_vertex_colors(atlas.loop_uvs, f, col, size=SIZE)
-    diff = _compare(ours, *_cycles_emit_bake(obj, col, decimate))
+    diff = _compare(ours, *_cycles_emit_bake(obj, col))
+    print(f"ours vs Cycles EMIT: mean {diff.mean():.3f}, max {diff.max():.3f} sRGB bytes")
     assert diff.mean() <= 0.5, diff.mean()
     assert diff.max() <= 1.5, diff.max()
 
@@ -142,9 +146,9 @@ def test_bake_interpolates_like_cycles_on_high_contrast(addon, clean_scene):
     _material_mod(addon).set_uv_map(obj.data, atlas.loop_uvs)
     rng = np.random.default_rng(7)
     col = np.where(rng.random((len(v), 3)) < 0.5, 0.05, 0.95).astype(np.float32)
-    bake, decimate = _core(addon, "bake"), _core(addon, "decimate")
+    bake = _core(addon, "bake")
     ours = bake.bake_vertex_colors(atlas.loop_uvs, f, col, size=SIZE)
-    diff = _compare(ours, *_cycles_emit_bake(obj, col, decimate))
+    diff = _compare(ours, *_cycles_emit_bake(obj, col))
     assert diff.mean() <= 0.5, diff.mean()
     assert np.percentile(diff, 99.9) <= 2.0, np.percentile(diff, 99.9)
 
