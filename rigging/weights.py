@@ -113,13 +113,15 @@ def _face_samples(tri, spacing):
     return np.concatenate(pts), np.concatenate(owner), np.concatenate(bound)
 
 
-def closest_points(body_verts, body_faces, query, k=8, chunk=16384, spacing=None):
+def closest_points(body_verts, body_faces, query, k=8, chunk=16384, spacing=None, query_normals=None):
     """Closest point on the body surface for every query point.
 
     Candidate faces are the owners of the k nearest surface samples (cKDTree over ``_face_samples``, about
     one sample per ``spacing``, by default the median edge length); the exact point–triangle distance picks
     the best. The nearest sample's own face is always a candidate, so the distance found exceeds the true
     one by at most the sampling bound (≤ ``spacing``); with k candidates it is exact nearly everywhere.
+    With ``query_normals``, candidate faces whose normal points against the query's are used only when no
+    candidate faces the same way (thin parts: the near side of a finger, not the far one).
     """
     body_verts = np.asarray(body_verts, dtype=np.float64)
     body_faces = np.asarray(body_faces, dtype=np.int64)
@@ -129,6 +131,9 @@ def closest_points(body_verts, body_faces, query, k=8, chunk=16384, spacing=None
         spacing = float(np.median(np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1))) or 1e-3
     samples, owner, _ = _face_samples(tri, spacing)
     tree = cKDTree(samples)
+    if query_normals is not None:
+        query_normals = np.asarray(query_normals, dtype=np.float64)
+        face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     k = min(k, len(samples))
     n = len(query)
     face = np.empty(n, dtype=np.int64)
@@ -143,7 +148,11 @@ def closest_points(body_verts, body_faces, query, k=8, chunk=16384, spacing=None
         pts, bc = closest_points_on_triangles(q[:, None, :], t[..., 0, :], t[..., 1, :], t[..., 2, :])
         diff = pts - q[:, None]
         d2 = np.einsum("mki,mki->mk", diff, diff)
-        best = np.argmin(d2, axis=1)
+        score = d2
+        if query_normals is not None:
+            against = np.einsum("mi,mki->mk", query_normals[lo:lo + chunk], face_normals[cand]) < 0
+            score = d2 + np.where(against, d2.max() + 1.0, 0.0)
+        best = np.argmin(score, axis=1)
         r = np.arange(len(q))
         face[lo:lo + chunk], bary[lo:lo + chunk], point[lo:lo + chunk] = cand[r, best], bc[r, best], pts[r, best]
         dist[lo:lo + chunk] = np.sqrt(d2[r, best])

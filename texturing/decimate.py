@@ -15,11 +15,10 @@ Everything is vectorised numpy/scipy; no loops over vertices.
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..errors import InputError
 from ..rigging.mesh import vertex_normals
-from ..rigging.weights import closest_points_on_triangles
+from ..rigging.weights import closest_points
 
 DEFAULT_TARGET_FACES = 40000
 
@@ -52,44 +51,11 @@ def linear_to_srgb(c):
 # ---------------------------------------------------------------------------------- surface queries
 
 
-def closest_points_on_mesh(points, verts, faces, point_normals=None, k=12, chunk=65536):
-    """For each point, the closest point on the mesh among the ``k`` faces with the nearest centroids.
-
-    With ``point_normals``, faces whose normal points against the point's normal are only used when no
-    candidate faces the same way. Returns (face index (N,), barycentric (N, 3), distance (N,)).
-    """
-    points = np.asarray(points, dtype=np.float64)
-    verts = np.asarray(verts, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
-    tri = verts[faces]
-    k = int(min(k, len(faces)))
-    tree = cKDTree(tri.mean(axis=1))
-    fnorm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n = len(points)
-    out_f = np.empty(n, dtype=np.int64)
-    out_b = np.empty((n, 3), dtype=np.float64)
-    out_d = np.empty(n, dtype=np.float64)
-    for s in range(0, n, chunk):
-        p = points[s:s + chunk]
-        m = len(p)
-        _, cand = tree.query(p, k=k)
-        cand = cand.reshape(m, k)
-        flat = cand.reshape(-1)
-        pp = np.repeat(p, k, axis=0)
-        t = tri[flat]
-        q, bary = closest_points_on_triangles(pp, t[:, 0], t[:, 1], t[:, 2])
-        d2 = np.einsum("ij,ij->i", pp - q, pp - q).reshape(m, k)
-        score = d2.copy()
-        if point_normals is not None:
-            pn = np.repeat(np.asarray(point_normals, dtype=np.float64)[s:s + chunk], k, axis=0)
-            against = (np.einsum("ij,ij->i", pn, fnorm[flat]) < 0).reshape(m, k)
-            score = score + np.where(against, np.max(d2) + 1.0, 0.0)
-        best = np.argmin(score, axis=1)
-        rows = np.arange(m)
-        out_f[s:s + m] = cand[rows, best]
-        out_b[s:s + m] = bary.reshape(m, k, 3)[rows, best]
-        out_d[s:s + m] = np.sqrt(d2[rows, best])
-    return out_f, out_b, out_d
+def closest_points_on_mesh(points, verts, faces, point_normals=None):
+    """For each point, the closest point on the mesh (the rigging core's exact search), preferring faces that
+    face the same way as ``point_normals``. Returns (face index (N,), barycentric (N, 3), distance (N,))."""
+    c = closest_points(verts, faces, points, query_normals=point_normals)
+    return c.face, c.bary, c.distance
 
 
 # ------------------------------------------------------------------------------- attribute transfer
