@@ -261,6 +261,20 @@ def test_add_operator_builds_at_the_cursor_selected_with_photo_camera(added_char
     assert os.path.samefile(bpy.path.abspath(bg.image.filepath), added_character)
 
 
+def test_one_undo_removes_the_whole_character(added_character):
+    """Everything the Add makes is undoable data: one undo step back restores the file. (Headless, operators
+    called from Python push no undo step of their own, so the step is pushed here as the UI would.)"""
+    before = {k: len(getattr(bpy.data, k)) for k in ("objects", "meshes", "armatures", "cameras", "collections",
+                                                      "materials", "actions", "images")}
+    bpy.ops.ed.undo_push(message="before")
+    assert bpy.ops.charphoto.add_character(filepath=str(added_character), texture_size="1024") == {"FINISHED"}
+    bpy.ops.ed.undo_push(message="Character from Photo")
+    assert len(bpy.data.objects) == before["objects"] + 3
+    bpy.ops.ed.undo()
+    after = {k: len(getattr(bpy.data, k)) for k in before}
+    assert after == before
+
+
 def test_failed_add_leaves_the_scene_unchanged(added_character, tmp_path):
     before = {k: len(getattr(bpy.data, k)) for k in ("objects", "meshes", "materials", "images", "actions",
                                                       "collections", "cameras", "armatures")}
