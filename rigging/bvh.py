@@ -133,7 +133,7 @@ def _parse_hierarchy(tok):
         tok.expect("{")
         tok.expect("OFFSET")
         offsets.append([tok.number(f"OFFSET of '{name_tok}'")[0] for _ in range(3)])
-        line = tok.expect("CHANNELS")
+        tok.expect("CHANNELS")
         count, cline = tok.number(f"channel count of '{name_tok}'")
         if count != int(count) or not 0 <= count <= 6:
             raise InputError(f"BVH line {cline}: joint '{name_tok}' has an invalid channel count {count:g}.")

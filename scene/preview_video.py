@@ -516,7 +516,7 @@ def preview_video_steps(character_objects, out_path_stem, *, resolution=480, sec
             distance[idx] = frame_distance(radius, height, fov)
         span = float(np.max(all_boxes[:, 1, :2].max(axis=0) - all_boxes[:, 0, :2].min(axis=0)))
         ground_centre = (all_boxes[:, 0, :2].min(axis=0) + all_boxes[:, 1, :2].max(axis=0)) / 2.0
-        ground = _ground(scene, (*ground_centre, ground_z - 1e-3), span / 2.0 + 2.0 * float(distance.max()),
+        _ground(scene, (*ground_centre, ground_z - 1e-3), span / 2.0 + 2.0 * float(distance.max()),
                          engine, added)
         cam_data = bpy.data.cameras.new("CharPhoto Preview Camera")
         added.append((bpy.data.cameras, cam_data))

@@ -8,22 +8,15 @@ machine includes waiting for the CPU; CPU time does not). The target is UV + bak
 """
 
 import argparse
-import importlib.machinery
-import sys
 import time
-import types
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+import core_package  # noqa: E402  (tools/: the core as a package, without bpy)
 PKG = "character_from_photo"
-if PKG not in sys.modules:  # import the bpy-free core without the extension's __init__ (which needs bpy)
-    pkg = types.ModuleType(PKG)
-    pkg.__path__ = [str(ROOT)]
-    pkg.__spec__ = importlib.machinery.ModuleSpec(PKG, None, is_package=True)
-    pkg.__spec__.submodule_search_locations = pkg.__path__
-    sys.modules[PKG] = pkg
+core_package.install()
 
 from character_from_photo.texturing import bake, decimate, uv_atlas  # noqa: E402
 

@@ -9,24 +9,18 @@ BlazePose passes a call makes, and the size of every asset family under assets/.
 """
 
 import argparse
-import importlib.machinery
 import os
 import statistics
 import sys
 import tempfile
 import time
-import types
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+import core_package  # noqa: E402  (tools/: the core as a package, without bpy)
 
 
 def _package():
-    if "character_from_photo" not in sys.modules:
-        pkg = types.ModuleType("character_from_photo")
-        pkg.__path__ = [ROOT]
-        pkg.__spec__ = importlib.machinery.ModuleSpec("character_from_photo", None, is_package=True)
-        pkg.__spec__.submodule_search_locations = pkg.__path__
-        sys.modules["character_from_photo"] = pkg
+    core_package.install()
 
 
 def _default_photo(tmp):

@@ -7,21 +7,16 @@ Run: .venv/bin/python tools/bench_preview_video.py [--engine WORKBENCH|CYCLES|EE
 """
 
 import argparse
-import importlib.machinery
 import sys
 import tempfile
 import time
-import types
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+import core_package  # noqa: E402  (tools/: the core as a package, without bpy)
 sys.path.insert(0, str(ROOT / "tests" / "fixtures"))
 PKG = "character_from_photo"
-pkg = types.ModuleType(PKG)
-pkg.__path__ = [str(ROOT)]
-pkg.__spec__ = importlib.machinery.ModuleSpec(PKG, None, is_package=True)
-pkg.__spec__.submodule_search_locations = pkg.__path__
-sys.modules[PKG] = pkg
+core_package.install()
 
 import bpy  # noqa: E402
 

@@ -4,23 +4,18 @@
 Run: .venv/bin/python tools/bench_rigging.py   (or .venv45/bin/python for Blender 4.5); prints both.
 """
 
-import importlib.machinery
 import sys
 import time
-import types
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 ROOT = Path(__file__).resolve().parents[1]
+import core_package  # noqa: E402  (tools/: the core as a package, without bpy)
 sys.path.insert(0, str(ROOT / "tests" / "fixtures"))
 PKG = "character_from_photo"
-pkg = types.ModuleType(PKG)
-pkg.__path__ = [str(ROOT)]
-pkg.__spec__ = importlib.machinery.ModuleSpec(PKG, None, is_package=True)
-pkg.__spec__.submodule_search_locations = pkg.__path__
-sys.modules[PKG] = pkg
+core_package.install()
 
 import synthetic_smpl  # noqa: E402
 from character_from_photo.rigging import skinning, smpl, unpose, weights  # noqa: E402

@@ -37,19 +37,12 @@ from collections import OrderedDict
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+import core_package  # noqa: E402  (tools/: the core as a package, without bpy)
 
 
 def _package_alias():
     """Import the repo as the package ``character_from_photo`` without running its bpy-needing __init__."""
-    import importlib.machinery
-    import types
-
-    if "character_from_photo" not in sys.modules:
-        pkg = types.ModuleType("character_from_photo")
-        pkg.__path__ = [ROOT]
-        pkg.__spec__ = importlib.machinery.ModuleSpec("character_from_photo", None, is_package=True)
-        pkg.__spec__.submodule_search_locations = pkg.__path__
-        sys.modules["character_from_photo"] = pkg
+    core_package.install()
 
 VERSION = "0.6.2"
 WHEEL_NAME = f"anny-{VERSION}-py3-none-any.whl"

@@ -8,21 +8,15 @@ plain arrays; anything else refuses the file). The .npz holds only numeric array
 """
 
 import argparse
-import importlib.machinery
 import sys
-import types
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+import core_package  # noqa: E402  (tools/: the core as a package, without bpy)
 PKG = "character_from_photo"
-if PKG not in sys.modules:
-    pkg = types.ModuleType(PKG)
-    pkg.__path__ = [str(ROOT)]
-    pkg.__spec__ = importlib.machinery.ModuleSpec(PKG, None, is_package=True)
-    pkg.__spec__.submodule_search_locations = pkg.__path__
-    sys.modules[PKG] = pkg
+core_package.install()
 
 from character_from_photo.errors import CharPhotoError  # noqa: E402
 from character_from_photo.rigging import smpl  # noqa: E402

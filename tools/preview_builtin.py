@@ -8,24 +8,18 @@ with Blender in a subprocess when they are not cached). Writes ``<out>/<name>.pn
 """
 
 import argparse
-import importlib.machinery
 import os
 import sys
 import time
-import types
 
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+import core_package  # noqa: E402  (tools/: the core as a package, without bpy)
 
 
 def _package_alias():
-    if "character_from_photo" not in sys.modules:
-        pkg = types.ModuleType("character_from_photo")
-        pkg.__path__ = [ROOT]
-        pkg.__spec__ = importlib.machinery.ModuleSpec("character_from_photo", None, is_package=True)
-        pkg.__spec__.submodule_search_locations = pkg.__path__
-        sys.modules["character_from_photo"] = pkg
+    core_package.install()
 
 
 def render_view(verts, faces, colour_fn, camera, H, W, background=(0.25, 0.25, 0.28)):

@@ -4,7 +4,6 @@ import importlib
 
 import bpy
 import pytest
-from PIL import Image
 
 
 def _add_menu_draw_names():

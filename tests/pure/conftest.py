@@ -1,28 +1,17 @@
 """Pure tier: the bpy-free core, imported as the package ``character_from_photo`` without running the
 extension's ``__init__`` (which needs bpy). The session fails if anything imported bpy."""
 
-import importlib.machinery
 import sys
-import types
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PKG = "character_from_photo"
 
+sys.path.insert(0, str(ROOT / "tools"))
+import core_package  # noqa: E402  (tools/core_package.py: the same alias the tools use)
 
-def _install_package_alias():
-    if PKG in sys.modules:
-        return
-    pkg = types.ModuleType(PKG)
-    pkg.__path__ = [str(ROOT)]
-    pkg.__spec__ = importlib.machinery.ModuleSpec(PKG, None, is_package=True)
-    pkg.__spec__.submodule_search_locations = pkg.__path__
-    sys.modules[PKG] = pkg
-
-
-_install_package_alias()
+core_package.install(str(ROOT))
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -12,7 +12,7 @@ import pytest
 
 from character_from_photo.errors import AssetError, ModelError
 from character_from_photo.inference import assets
-from character_from_photo.rigging.anny import ANNY_FROM_OURS, PHENOTYPES, AnnyModel, load_anny
+from character_from_photo.rigging.anny import ANNY_FROM_OURS, PHENOTYPES, load_anny
 
 TOL = 1e-5
 

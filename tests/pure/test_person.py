@@ -13,7 +13,6 @@ from PIL import Image
 from character_from_photo.errors import InputError, NoPersonError
 from character_from_photo.inference import blazepose as bp
 from character_from_photo.inference import person
-from character_from_photo.inference.photo import load_photo
 
 from photo_fixture import rendered_photos  # noqa: F401  (session fixture: tests/fixtures/photo_fixture.py)
 
