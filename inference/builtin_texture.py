@@ -29,6 +29,7 @@ import numpy as np
 
 from .builtin_fit import project, rasterize
 from ..rigging.mesh import vertex_normals
+from ..texturing.bake import sample_pixels
 from .builtin_surface import laplacian
 
 MAX_RASTER = 2048       # long side of the visibility raster
@@ -39,22 +40,6 @@ COS_FULL = 0.35         # n·view above this: full confidence in the photo colou
 BG_BAND_FRAC = 0.03      # within this fraction of the person's height from the mask's outline…
 BG_TOL = 0.08            # …a sample this close to the nearest background colour is treated as background
 MIRROR_RADIUS = 0.06    # metres: the mirror image must land this close to a seen vertex
-
-
-def _bilinear(img, xy):
-    """Bilinear lookup (pixel centres at +0.5) of an H×W×C image at N×2 continuous pixel coordinates."""
-    H, W = img.shape[:2]
-    x = np.clip(xy[:, 0] - 0.5, 0, W - 1)
-    y = np.clip(xy[:, 1] - 0.5, 0, H - 1)
-    x0 = np.minimum(np.floor(x).astype(np.int64), max(W - 2, 0))
-    y0 = np.minimum(np.floor(y).astype(np.int64), max(H - 2, 0))
-    fx = (x - x0)[:, None]
-    fy = (y - y0)[:, None]
-    x1 = np.minimum(x0 + 1, W - 1)
-    y1 = np.minimum(y0 + 1, H - 1)
-    top = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
-    bot = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
-    return top * (1 - fy) + bot * fy
 
 
 def _nearest(img, xy):
@@ -112,7 +97,7 @@ class _Visibility:
             near = cand[d < self.band]
             if len(near):
                 bgc, _ = _nearest(self.bg_colour, uv[near])
-                col = _bilinear(self.photo, uv[near])
+                col = sample_pixels(self.photo, uv[near])
                 like_bg = np.linalg.norm(col - bgc, axis=1) < BG_TOL
                 conf[near[like_bg]] = 0.0
         return uv, conf
@@ -144,7 +129,7 @@ class SurfaceTexture:
         out = fill.copy()
         sel = conf > 0
         if np.any(sel):
-            photo = _bilinear(self._photo, uv[sel])
+            photo = sample_pixels(self._photo, uv[sel])
             c = conf[sel, None]
             out[sel] = c * photo + (1 - c) * fill[sel]
         return np.clip(out, 0.0, 1.0)
@@ -198,7 +183,7 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, body_axes=None, pelvi
     seen = conf > 0
     colours = np.zeros((n, 3))
     if seen.any():
-        colours[seen] = _bilinear(photo, uv[seen])
+        colours[seen] = sample_pixels(photo, uv[seen])
     # back fill: mirror through the coronal plane, take the nearest confidently seen vertex
     axes = np.eye(3) if body_axes is None else np.asarray(body_axes, dtype=np.float64)
     forward = axes[:, 2] / np.linalg.norm(axes[:, 2])

@@ -279,19 +279,15 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
     return _finish(texels, lin, alpha=alpha, progress=progress)
 
 
-def sample_image(image, uv):
-    """Bilinear lookup of an (H, W, C) image (row 0 = top) at UVs (N, 2); returns float (N, C) in image units.
-
-    A helper for tests and tools (wraps at nothing: coordinates are clamped to the image).
-    """
-    img = np.asarray(image, dtype=np.float64)
+def sample_pixels(image, xy):
+    """Bilinear lookup of an (H, W, C) image (row 0 = top) at continuous pixel coordinates ``xy`` (N, 2; pixel
+    centres at +0.5), clamped to the image. Keeps the image's float precision (float32 stays float32)."""
+    img = np.asarray(image)
     h, w = img.shape[:2]
-    x = np.asarray(uv[:, 0], dtype=np.float64) * w - 0.5
-    y = (1.0 - np.asarray(uv[:, 1], dtype=np.float64)) * h - 0.5
-    x = np.clip(x, 0, w - 1)
-    y = np.clip(y, 0, h - 1)
-    x0 = np.minimum(np.floor(x).astype(np.int64), w - 2 if w > 1 else 0)
-    y0 = np.minimum(np.floor(y).astype(np.int64), h - 2 if h > 1 else 0)
+    x = np.clip(np.asarray(xy[:, 0], dtype=np.float64) - 0.5, 0, w - 1)
+    y = np.clip(np.asarray(xy[:, 1], dtype=np.float64) - 0.5, 0, h - 1)
+    x0 = np.minimum(np.floor(x).astype(np.int64), max(w - 2, 0))
+    y0 = np.minimum(np.floor(y).astype(np.int64), max(h - 2, 0))
     fx = (x - x0)[:, None]
     fy = (y - y0)[:, None]
     x1 = np.minimum(x0 + 1, w - 1)
@@ -299,6 +295,13 @@ def sample_image(image, uv):
     top = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
     bot = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
     return top * (1 - fy) + bot * fy
+
+
+def sample_image(image, uv):
+    """Bilinear lookup of an (H, W, C) image (row 0 = top) at UVs (N, 2); returns float (N, C) in image units."""
+    h, w = np.shape(image)[:2]
+    uv = np.asarray(uv, dtype=np.float64)
+    return sample_pixels(np.asarray(image, dtype=np.float64), np.stack([uv[:, 0] * w, (1.0 - uv[:, 1]) * h], 1))
 
 
 def resample_texture(loop_uvs, image, size, progress=None):

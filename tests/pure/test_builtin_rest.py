@@ -30,6 +30,7 @@ from character_from_photo.inference.builtin_path import character_from_builtin, 
 from character_from_photo.inference.person import detect_person
 from character_from_photo.inference.photo import load_photo
 from character_from_photo.rigging.unpose import rest_pose_rotations
+from builtin_eval import umeyama  # tests/fixtures: the similarity fit the other built-in checks use
 
 MEAN_CM, P95_CM = 1.5, 3.0
 LIMB_VS_GT_CM = 1.25
@@ -40,16 +41,6 @@ SEGMENTS = (("thigh", ("upperleg01", "upperleg02"), "upperleg01", "lowerleg01"),
             ("shin", ("lowerleg01", "lowerleg02"), "lowerleg01", "foot"),
             ("upper arm", ("upperarm01", "upperarm02"), "upperarm01", "lowerarm01"),
             ("forearm", ("lowerarm01", "lowerarm02"), "lowerarm01", "wrist"))
-
-
-def _umeyama(src, dst):
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    a, b = src - mu_s, dst - mu_d
-    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-    R = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / (a * a).sum(1).mean()
-    return lambda x: s * (np.asarray(x) - mu_s) @ R.T + mu_d
 
 
 def _dominant(model):
@@ -83,7 +74,7 @@ def rest_metrics(model, item, char):
     gt = model.forward(shape, rest_pose_rotations(model, shape, "A"))
     keep = compared_vertices(model, item)
     ours = np.asarray(char.rest_verts, dtype=np.float64)[:nb]
-    align = _umeyama(ours[keep], gt.verts[:nb][keep])
+    align = umeyama(ours[keep], gt.verts[:nb][keep])
     dev = np.linalg.norm(align(ours) - gt.verts[:nb], axis=1)[keep]
     dom_full = np.array(model.joint_names)[np.asarray(model.weights).argmax(axis=1)].astype(str)
     names = list(char.joint_names)
