@@ -100,13 +100,15 @@ def test_surface_is_clean(recs):
         assert rec.numbers["max_displacement_m"] < 0.25
 
 
-# Texture vs the truth from the TRUE camera (the photo's view and ±20° about the body's vertical), through
-# builtin_eval's own z-buffered rasteriser, after carrying the reconstruction into the body frame by the
-# similarity that maps its fitted body onto the true body (see builtin_eval.heldout_psnr). Measured (dB, views
-# 0/-20/+20): a_pose_average 27.8/26.1/26.9, arms_raised_heavy 26.7/24.3/26.0, walking_slim_skirt 23.0/21.3/23.8.
-# Thresholds: the issue's 25 dB for the photo's view and 23.5 dB for the turned views of the tight outfits; the
-# skirt (its hem and the legs under it are guessed) 22 / 20.5 dB. Control: the same colours moved 5 cm up the
-# body score 21.4-22.5 dB (tight outfits), so the thresholds reject a misplaced texture.
+# Stricter than the issue's front view (test_front_view_texture_psnr): texture AND 3D pose vs the truth from the
+# TRUE camera (the photo's view and ±20° about the body's vertical), through builtin_eval's own z-buffered
+# rasteriser, after carrying the reconstruction into the body frame by the similarity that maps its fitted body onto
+# the true body (see builtin_eval.heldout_psnr). Any 3D pose error the photo cannot show (a limb's depth) moves the
+# colours here. Measured (dB, views 0/-20/+20): a_pose_average 27.8/26.1/26.9, arms_raised_heavy 26.7/24.3/26.0,
+# walking_slim_skirt 23.0/21.3/23.8. The skirt photo's limit is BlazePose's depth of the arms (its forearm and upper
+# arm directions are 15-25° off; the fit follows them): with only the arms' true rotations put into the fit its
+# photo view scores 25.8 dB, with the whole true pose 29.1 dB. Thresholds: 25 / 23.5 dB for the tight outfits,
+# 22 / 20.5 dB for the skirt. Control: the same colours moved 5 cm up the body score 21.4-22.5 dB (tight outfits).
 PSNR_MIN = {"tight": (25.0, 23.5), "loose": (22.0, 20.5)}
 VIEWS = (0.0, -20.0, 20.0)
 
@@ -181,37 +183,70 @@ def test_back_is_not_background(recs):
         assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the back looks like the background"
 
 
-def test_bake_fills_every_chart_and_keeps_the_front(recs):
-    """Through the shared stages (rig, un-pose, decimate, UV atlas, bake with the sampler on the mesh re-posed into
-    the photo pose): every texel inside a chart gets a colour, and the front view rendered through the baked texture
-    still matches the photo."""
-    from character_from_photo.texturing import bake, texture_character
+@pytest.fixture(scope="module")
+def baked(recs):
+    """Each reconstruction through the shared stages at the product's defaults (``pipeline.Options``): rig, un-pose,
+    decimate, UV atlas, and the bake with the sampler on the mesh re-posed into the photo pose. Per photo: the
+    ``TextureResult`` and its vertices in the photo pose (camera frame)."""
+    from character_from_photo.pipeline import Options
+    from character_from_photo.texturing import texture_character
 
-    item, photo, person, rec = recs[0]
-    char = character_from_builtin(rec)
-    tex = texture_character(char, texture_size=1024, target_faces=20000, sampler=rec.texture_sampler,
-                            sampler_verts=rec.texture_sampler_verts)
-    img, loop_uvs = tex.texture, tex.loop_uvs.astype(np.float64)
-    assert len(tex.faces) <= 21000 and img.shape == (1024, 1024, 4)
-    assert np.all(img[..., 3] == 255)
-    # every triangle big enough to hold texels has its centroid texel coloured (no empty part of a chart)
-    e1, e2 = (loop_uvs[:, 1] - loop_uvs[:, 0]) * 1024, (loop_uvs[:, 2] - loop_uvs[:, 0]) * 1024
-    big = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 8.0
-    cen = loop_uvs[big].mean(axis=1)
-    cols = np.clip((cen[:, 0] * 1024).astype(int), 0, 1023)
-    rows = np.clip(((1 - cen[:, 1]) * 1024).astype(int), 0, 1023)
-    assert big.sum() > 1000
-    assert not np.any(np.all(img[rows, cols, :3] == 0, axis=1))     # nothing left at an empty (black) colour
-    # front view of the decimated character, re-posed into the photo pose, through the texture
-    posed = rec.texture_sampler_verts(tex)
-    H, W = item["mask"].shape
-    uv, z = bf.project(posed, rec.camera)
-    fid, bary, _ = bf.rasterize(uv, z, tex.faces, H, W)
-    sel = (fid >= 0) & item["mask"]
-    tex_uv = np.einsum("nk,nkc->nc", bary[sel].astype(np.float64), loop_uvs[fid[sel]])
-    col = bake.sample_image(img[..., :3].astype(np.float64) / 255.0, tex_uv)
-    psnr = 10 * np.log10(1.0 / np.mean((col - photo.rgb[sel]) ** 2))
-    assert psnr >= 25.0, f"front PSNR through the baked texture {psnr:.1f} dB"
+    o = Options()
+    out = []
+    for item, photo, person, rec in recs:
+        tex = texture_character(character_from_builtin(rec), texture_size=o.texture_size, target_faces=o.target_faces,
+                                sampler=rec.texture_sampler, sampler_verts=rec.texture_sampler_verts)
+        out.append((tex, rec.texture_sampler_verts(tex)))
+    return out
+
+
+def test_bake_fills_every_chart(baked):
+    """Every texel inside a chart gets a colour: nothing is left at the empty (black) colour."""
+    from character_from_photo.pipeline import Options
+
+    o = Options()
+    for tex, _ in baked:
+        img, loop_uvs = tex.texture, tex.loop_uvs.astype(np.float64)
+        S = img.shape[0]
+        assert len(tex.faces) <= 1.05 * o.target_faces and img.shape == (o.texture_size, o.texture_size, 4)
+        assert np.all(img[..., 3] == 255)
+        # every triangle big enough to hold texels has its centroid texel coloured
+        e1, e2 = (loop_uvs[:, 1] - loop_uvs[:, 0]) * S, (loop_uvs[:, 2] - loop_uvs[:, 0]) * S
+        big = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 8.0
+        cen = loop_uvs[big].mean(axis=1)
+        cols = np.clip((cen[:, 0] * S).astype(int), 0, S - 1)
+        rows = np.clip(((1 - cen[:, 1]) * S).astype(int), 0, S - 1)
+        assert big.sum() > 1000
+        assert not np.any(np.all(img[rows, cols, :3] == 0, axis=1))
+
+
+# The issue's front view: the finished character (decimated, baked texture) re-posed into the photo pose and seen
+# from the camera the fit estimated, i.e. the character as it stands in the photo, against the ground-truth render
+# (the fixture's photo), over the pixels both show the person (where only one does is the silhouette's business:
+# test_silhouette_iou_from_the_estimated_camera). Rendered by builtin_eval's z-buffer and texel lookup, not the
+# code under test. Measured (dB): a_pose_average 31.9, walking_slim_skirt 30.1, arms_raised_heavy 30.2. Control:
+# the same render with the texture 1 % of the person's height off (the camera moved by that much) must fail.
+FRONT_PSNR_MIN = 25.0
+
+
+def test_front_view_texture_psnr(recs, baked):
+    from builtin_eval import camera_matrix, ours_to_opencv, psnr, render_texture
+
+    for (item, photo, person, rec), (tex, posed) in zip(recs, baked):
+        H, W = item["mask"].shape
+        K = camera_matrix(rec.camera)
+        img, cov = render_texture(ours_to_opencv(posed), tex.faces, tex.loop_uvs, tex.texture, K, H, W)
+        both = cov & item["mask"]
+        assert both.sum() > 0.9 * item["mask"].sum()
+        front = psnr(img[both], photo.rgb[both])
+        K_off = K.copy()
+        K_off[1, 2] += 0.01 * item["height_px"]
+        img_off, cov_off = render_texture(ours_to_opencv(posed), tex.faces, tex.loop_uvs, tex.texture, K_off, H, W)
+        both_off = cov_off & item["mask"]
+        off = psnr(img_off[both_off], photo.rgb[both_off])
+        print(f"{item['name']}: front-view PSNR {front:.1f} dB; texture 1 % of the height off {off:.1f} dB")
+        assert front >= FRONT_PSNR_MIN, f"{item['name']}: front-view texture PSNR {front:.1f} dB"
+        assert off < FRONT_PSNR_MIN
 
 
 def test_character_from_builtin(recs):
