@@ -41,6 +41,7 @@ Numbers (``BodyFit.numbers``): ``reproj_px`` / ``reproj_pct`` (visibility-weight
 height in the mask), ``silhouette_iou`` (body vs mask), ``visibility`` (mean, count ≥ 0.5, names of low ones).
 """
 
+import os
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -663,26 +664,32 @@ def _reproj_pct(prob, X, vis, hpx):
 
 
 def _shape_from_silhouette(fm, shape, rotmats, trans, mask_small, cam_small, faces):
-    """Coordinate search over the build phenotypes (weight, then muscle) on the silhouette score."""
+    """Coordinate search over the build phenotypes (gender, weight, then muscle) on the silhouette score. The
+    candidates of one step are independent, so they are scored in parallel threads (numpy releases the GIL) and
+    then compared in order: the same result as one after the other."""
+    from concurrent.futures import ThreadPoolExecutor
+
     names = fm.model.phenotype_names
     best_shape = shape.copy()
     best = _mask_score(fm, best_shape, rotmats, trans, mask_small, cam_small, faces)[0]
-    for name, grid in SILHOUETTE_SEARCH:
-        i = names.index(name)
-        for cand in grid:
-            s = best_shape.copy()
-            s[i] = cand
-            score = _mask_score(fm, s, rotmats, trans, mask_small, cam_small, faces)[0]
-            if score > best + 1e-4:
-                best, best_shape = score, s
-        for step in (0.1, 0.05):  # refine around the best value
-            for cand in (best_shape[i] - step, best_shape[i] + step):
-                if 0.0 <= cand <= 1.0:
-                    s = best_shape.copy()
-                    s[i] = cand
-                    score = _mask_score(fm, s, rotmats, trans, mask_small, cam_small, faces)[0]
-                    if score > best + 1e-4:
-                        best, best_shape = score, s
+    with ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1))) as pool:
+        def pick(i, values):
+            nonlocal best, best_shape
+            cands = []
+            for v in values:
+                s = best_shape.copy()
+                s[i] = v
+                cands.append(s)
+            scores = pool.map(lambda s: _mask_score(fm, s, rotmats, trans, mask_small, cam_small, faces)[0], cands)
+            for s, score in zip(cands, list(scores)):
+                if score > best + 1e-4:
+                    best, best_shape = score, s
+
+        for name, grid in SILHOUETTE_SEARCH:
+            i = names.index(name)
+            pick(i, grid)
+            for step in (0.1, 0.05):  # refine around the best value
+                pick(i, [c for c in (best_shape[i] - step, best_shape[i] + step) if 0.0 <= c <= 1.0])
     return best_shape
 
 

@@ -81,14 +81,17 @@ def _sample(img, xy):
     return out
 
 
-def _rim_targets(verts, normals, faces, mask, cam, max_px):
-    """Rim vertex indices, their 2D outward normals and target offsets (px, signed) at the working scale."""
-    from scipy.ndimage import distance_transform_edt
+_DISK2 = np.add.outer(np.arange(-2, 3) ** 2, np.arange(-2, 3) ** 2) <= 4
+
+
+def _rim_targets(verts, normals, faces, mask, cam, max_px, dist_to_mask):
+    """Rim vertex indices, their 2D outward normals and target offsets (px, signed) at the working scale.
+    ``dist_to_mask``: each pixel's distance to the mask (0 inside it)."""
+    from scipy.ndimage import binary_erosion
 
     H, W = mask.shape
     uv, z = project(verts, cam)
-    fid, _, _ = rasterize(uv, z, faces, H, W)
-    sil = fid >= 0
+    sil = rasterize(uv, z, faces, H, W, coverage_only=True)
     view = -verts / np.maximum(np.linalg.norm(verts, axis=1, keepdims=True), 1e-12)
     cosv = np.einsum("vc,vc->v", normals, view)
     n2 = np.stack([normals[:, 0], -normals[:, 1]], axis=1)
@@ -98,8 +101,8 @@ def _rim_targets(verts, normals, faces, mask, cam, max_px):
     idx = np.nonzero(cand)[0]
     n2 = n2[idx] / l2[idx, None]
     p = uv[idx]
-    dist_out = distance_transform_edt(sil)  # inside the render: distance to its outline
-    near = _sample(dist_out.astype(np.float32), p) <= 2.0
+    # within 2 px (Euclidean) of the render's outline: not in the render eroded by a radius-2 disk
+    near = ~_sample(binary_erosion(sil, _DISK2, border_value=1), p)
     ahead = np.stack([p + n2 * s for s in (1.5, 2.5)], axis=1)
     free = ~_sample(sil, ahead).any(axis=1)
     keep = near & free
@@ -118,8 +121,7 @@ def _rim_targets(verts, normals, faces, mask, cam, max_px):
                     steps[np.minimum(first_out, S - 1)] - 1.0)
     grow = np.where((first_out >= S) & (first_hit >= S), 0.0, grow)        # nothing found in range: no pull
     # rim vertices outside the mask: back along the inward normal to the mask
-    dist_to_mask = distance_transform_edt(~mask)
-    back = _sample(dist_to_mask.astype(np.float32), p)
+    back = _sample(dist_to_mask, p)
     offset = np.where(inside_mask_here, np.maximum(grow, 0.0), -back)
     return idx, n2, offset, uv, z, sil
 
@@ -175,6 +177,8 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
     surroundings: they get no silhouette constraints and stiff edges (``RIGID_STIFFNESS``), so their small
     triangles never fold.
     """
+    from scipy.ndimage import distance_transform_edt
+
     t0 = time.perf_counter()
     options = dict(options or {})
     verts0 = np.asarray(verts, dtype=np.float64)
@@ -187,6 +191,7 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
     cam.update(focal_px=camera["focal_px"] * W / Wp, cx=camera["cx"] * W / Wp, cy=camera["cy"] * H / Hp,
                width=W, height=H)
     m = downscale_mask(mask, H, W)
+    dist_to_mask = distance_transform_edt(~m).astype(np.float32)
     rows = np.nonzero(m.any(axis=1))[0]
     person_px = float(rows[-1] - rows[0] + 1) if len(rows) else float(H)
     max_px = max(4, int(MAX_OFFSET_FRAC * person_px))
@@ -203,7 +208,7 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
         if progress is not None:
             progress(r / (rounds + 1), "Shaping the clothed surface")
         N = vertex_normals(V, faces)
-        idx, n2, offset, uv, z, sil = _rim_targets(V, N, faces, m, cam, max_px)
+        idx, n2, offset, uv, z, sil = _rim_targets(V, N, faces, m, cam, max_px, dist_to_mask)
         if not RIGID_CONSTRAINED:
             free = ~rigid[idx]
             idx, n2, offset = idx[free], n2[free], offset[free]
@@ -239,11 +244,11 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
     if progress is not None:
         progress(rounds / (rounds + 1), "Shaping the clothed surface")
     uv, z = project(V, cam)
-    fid, _, _ = rasterize(uv, z, faces, H, W)
+    sil = rasterize(uv, z, faces, H, W, coverage_only=True)
     disp = V - verts0
     numbers = {
         "surface_iou_before": float(iou_before) if iou_before is not None else None,
-        "surface_iou_after": iou(fid >= 0, m),
+        "surface_iou_after": iou(sil, m),
         "max_displacement_m": float(np.linalg.norm(disp, axis=1).max()),
         "mean_displacement_m": float(np.linalg.norm(disp, axis=1).mean()),
         "folded_faces_relaxed": n_unfolded,

@@ -27,7 +27,7 @@ from scipy import ndimage
 
 from ..errors import InputError
 from ..rigging.mesh import vertex_normals
-from .decimate import linear_to_srgb, srgb_to_linear
+from .colour import linear_to_srgb8, srgb_to_linear
 
 VALID_SIZES = (256, 512, 1024, 2048, 4096)
 _BATCH_TEXELS = 1 << 21
@@ -172,21 +172,6 @@ def fill_gutter(rgba, coverage):
     flat = rgba.reshape(h * w, -1)
     flat[:] = flat[src]  # covered texels are their own nearest: unchanged
     return rgba
-
-
-_LUT_BITS = 16
-_LIN_TO_SRGB8 = None
-
-
-def linear_to_srgb8(lin):
-    """Linear [0, 1] floats to sRGB bytes through a 65536-entry table (exact to the byte above ~1e-5)."""
-    global _LIN_TO_SRGB8
-    if _LIN_TO_SRGB8 is None:
-        x = np.arange(1 << _LUT_BITS) / float((1 << _LUT_BITS) - 1)
-        _LIN_TO_SRGB8 = np.round(linear_to_srgb(x) * 255.0).astype(np.uint8)
-    scale = float((1 << _LUT_BITS) - 1)
-    idx = np.clip(np.asarray(lin, dtype=np.float32) * np.float32(scale) + np.float32(0.5), 0, scale)
-    return _LIN_TO_SRGB8[idx.astype(np.int32)]
 
 
 def _finish(texels, linear_rgb, alpha=None, progress=None):

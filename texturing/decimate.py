@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import InputError
+from .colour import linear_to_srgb, srgb_to_linear
 from ..rigging.mesh import vertex_normals
 from ..rigging.weights import closest_points
 
@@ -33,19 +34,6 @@ class DecimatedMesh:
     source_face: np.ndarray = None   # (V',) int64: face of the original mesh each new vertex was taken from
     source_bary: np.ndarray = None   # (V', 3) float64: barycentric coordinates in that face
     source_distance: np.ndarray = None  # (V',) float64: distance to the original surface
-
-
-# --------------------------------------------------------------------------------------------- colour
-
-
-def srgb_to_linear(c):
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def linear_to_srgb(c):
-    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
 
 
 # ---------------------------------------------------------------------------------- surface queries
