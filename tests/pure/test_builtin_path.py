@@ -181,6 +181,7 @@ def test_back_is_not_background(recs):
         d, _ = cKDTree(bg[:: max(1, len(bg) // 20000)]).query(img[cov])
         like_bg = np.mean(d < 0.03)
         assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the back looks like the background"
+        assert np.mean(np.all(img[cov] < 0.02, axis=1)) < 0.01, f"{item['name']}: empty texels seen from behind"
 
 
 @pytest.fixture(scope="module")
@@ -247,6 +248,27 @@ def test_front_view_texture_psnr(recs, baked):
         print(f"{item['name']}: front-view PSNR {front:.1f} dB; texture 1 % of the height off {off:.1f} dB")
         assert front >= FRONT_PSNR_MIN, f"{item['name']}: front-view texture PSNR {front:.1f} dB"
         assert off < FRONT_PSNR_MIN
+
+
+def test_back_through_the_baked_texture_is_not_background(recs, baked):
+    """The finished character from behind (turned 180° about its pelvis, seen from the photo camera, through the
+    baked texture): it covers most of the person's area, and almost none of it has the background's colour or the
+    bake's empty (black) colour."""
+    from scipy.spatial import cKDTree
+    from builtin_eval import camera_matrix, ours_to_opencv, render_texture
+
+    for (item, photo, person, rec), (tex, posed) in zip(recs, baked):
+        H, W = item["mask"].shape
+        back = _turn(posed, rec.fit.joints[0], np.pi)
+        img, cov = render_texture(ours_to_opencv(back), tex.faces, tex.loop_uvs, tex.texture,
+                                  camera_matrix(rec.camera), H, W)
+        assert cov.sum() > 0.5 * item["mask"].sum()
+        bg = photo.rgb[~item["mask"]]
+        d, _ = cKDTree(bg[:: max(1, len(bg) // 20000)]).query(img[cov])
+        like_bg = np.mean(d < 0.03)
+        print(f"{item['name']}: {100 * like_bg:.2f}% of the baked back looks like the background")
+        assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the back looks like the background"
+        assert np.mean(np.all(img[cov] < 0.02, axis=1)) < 0.01, f"{item['name']}: empty texels seen from behind"
 
 
 def test_character_from_builtin(recs):
