@@ -181,7 +181,8 @@ def test_back_is_not_background(recs):
         d, _ = cKDTree(bg[:: max(1, len(bg) // 20000)]).query(img[cov])
         like_bg = np.mean(d < 0.03)
         assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the back looks like the background"
-        assert np.mean(np.all(img[cov] < 0.02, axis=1)) < 0.01, f"{item['name']}: black (uncoloured) vertices seen from behind"
+        black = np.mean(np.all(img[cov] < 0.02, axis=1))
+        assert black < 0.01, f"{item['name']}: black (uncoloured) vertices seen from behind"
 
 
 @pytest.fixture(scope="module")
