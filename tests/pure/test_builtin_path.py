@@ -147,18 +147,25 @@ def test_texture_psnr_rejects_a_misplaced_texture(recs):
         assert front < PSNR_MIN["tight"][0] - 1.5 and turned < PSNR_MIN["tight"][1] - 1.0
 
 
+def _like_background(colours, photo, mask, tol):
+    """Share of ``colours`` within ``tol`` (RGB distance) of some background colour of the photo (outside the
+    true mask; the background is a vertical gradient, so a subsample of it covers every colour it has)."""
+    from scipy.spatial import cKDTree
+
+    bg = photo.rgb[~mask]
+    d, _ = cKDTree(bg[:: max(1, len(bg) // 20000)]).query(colours)
+    return float(np.mean(d < tol))
+
+
 def test_front_texture_has_no_background_bleed(recs):
     for item, photo, person, rec in recs:
-        bg = photo.rgb[~item["mask"]]
         A = reconstruction_in_body_frame(rec, item["verts"][:item["body_vertex_count"]])
         c = item["camera"]
         H, W = item["mask"].shape
         img, cov = render_vertex_colours(A @ np.asarray(c["R"]).T + np.asarray(c["t"]), rec.faces, rec.vertex_colors,
                                          c["K"], H, W)
-        from scipy.spatial import cKDTree
-        inner = cov & item["mask"]
-        d, _ = cKDTree(bg[:: max(1, len(bg) // 20000)]).query(img[inner])
-        assert np.mean(d < 0.02) < 0.05, f"{item['name']}: {100 * np.mean(d < 0.02):.1f}% of the front looks like the background"
+        like_bg = _like_background(img[cov & item["mask"]], photo, item["mask"], 0.02)
+        assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the front looks like the background"
 
 
 def _turn(verts, centre, angle):
@@ -167,22 +174,25 @@ def _turn(verts, centre, angle):
     return (verts - centre) @ R.T + centre
 
 
+def _check_back(item, photo, img, cov, what):
+    """A render from behind covers most of the person's area, and almost none of it has the background's colour or
+    the empty (black) colour."""
+    assert cov.sum() > 0.5 * item["mask"].sum()
+    like_bg = _like_background(img[cov], photo, item["mask"], 0.03)
+    print(f"{item['name']}: {100 * like_bg:.2f}% of the {what} back looks like the background")
+    assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the {what} back looks like the background"
+    black = np.mean(np.all(img[cov] < 0.02, axis=1))
+    assert black < 0.01, f"{item['name']}: {100 * black:.1f}% of the {what} back is black (uncoloured)"
+
+
 def test_back_is_not_background(recs):
     for item, photo, person, rec in recs:
         H, W = item["mask"].shape
-        bg = photo.rgb[~item["mask"]]
         back_verts = _turn(rec.verts, rec.fit.joints[0], np.pi)
         img, cov = render_colours(back_verts, rec.faces,
                                   lambda p, n, f, b: np.einsum("nk,nkc->nc", b, rec.vertex_colors[f]),
                                   rec.camera, H, W)
-        assert cov.sum() > 0.5 * item["mask"].sum()
-        # nearest background colour (the background is a vertical gradient) of each back pixel
-        from scipy.spatial import cKDTree
-        d, _ = cKDTree(bg[:: max(1, len(bg) // 20000)]).query(img[cov])
-        like_bg = np.mean(d < 0.03)
-        assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the back looks like the background"
-        black = np.mean(np.all(img[cov] < 0.02, axis=1))
-        assert black < 0.01, f"{item['name']}: black (uncoloured) vertices seen from behind"
+        _check_back(item, photo, img, cov, "per-vertex")
 
 
 @pytest.fixture(scope="module")
@@ -255,7 +265,6 @@ def test_back_through_the_baked_texture_is_not_background(recs, baked):
     """The finished character from behind (turned 180° about its pelvis, seen from the photo camera, through the
     baked texture): it covers most of the person's area, and almost none of it has the background's colour or the
     bake's empty (black) colour."""
-    from scipy.spatial import cKDTree
     from builtin_eval import camera_matrix, ours_to_opencv, render_texture
 
     for (item, photo, person, rec), (tex, posed) in zip(recs, baked):
@@ -263,13 +272,7 @@ def test_back_through_the_baked_texture_is_not_background(recs, baked):
         back = _turn(posed, rec.fit.joints[0], np.pi)
         img, cov = render_texture(ours_to_opencv(back), tex.faces, tex.loop_uvs, tex.texture,
                                   camera_matrix(rec.camera), H, W)
-        assert cov.sum() > 0.5 * item["mask"].sum()
-        bg = photo.rgb[~item["mask"]]
-        d, _ = cKDTree(bg[:: max(1, len(bg) // 20000)]).query(img[cov])
-        like_bg = np.mean(d < 0.03)
-        print(f"{item['name']}: {100 * like_bg:.2f}% of the baked back looks like the background")
-        assert like_bg < 0.05, f"{item['name']}: {100 * like_bg:.1f}% of the back looks like the background"
-        assert np.mean(np.all(img[cov] < 0.02, axis=1)) < 0.01, f"{item['name']}: empty texels seen from behind"
+        _check_back(item, photo, img, cov, "baked")
 
 
 def test_character_from_builtin(recs):
