@@ -14,11 +14,11 @@ Entry points::
   axes: Y up, the camera at the origin looking down -Z; see ``camera.py``). It is exactly aligned with
   ``model.forward(fit.shape, fit.rotmats, fit.translation)`` — the frame the shared weight transfer and
   ``rigging.unpose.unpose`` expect. Same topology as Anny's body mesh (a clean closed manifold).
-- ``vertex_colors`` (V×3 sRGB in [0, 1]) and ``sampler(positions, normals, face_index) -> (N, 3)``: the texel
-  sampler ``texturing.bake.bake_sampler`` takes, for positions in the same frame as ``verts`` (bake on the posed
-  mesh; it ignores ``face_index``, so a decimated copy of the posed mesh works too). ``texture_sampler`` /
-  ``texture_sampler_verts`` are the pair ``texturing.texture_character`` takes (the latter re-poses the decimated
-  rest-pose character into the photo pose).
+- ``vertex_colors`` (V×3 sRGB in [0, 1]) and ``sampler(positions, normals, face_index) -> (N, 3)``: a complete
+  colour for points on the surface in the same frame as ``verts``. ``texture_sampler`` / ``texture_sampler_verts``
+  are the pair ``texturing.texture_character`` takes: the photo's colour with its confidence (N, 4), baked over the
+  decimated character's vertex colours, on the decimated character re-posed into the photo pose (it ignores
+  ``face_index``, so any decimated copy works).
 - ``fit`` (``body_fit.BodyFit``: shape, rotmats, translation, camera, body verts, joints), ``camera`` (dict:
   ``focal_px``, ``cx``, ``cy``, ``width``, ``height``; projection in ``camera.project``), ``model``.
 - ``numbers``: ``reproj_px``, ``reproj_pct`` (mean 2D landmark error, % of the person's height), ``silhouette_iou``
@@ -92,8 +92,9 @@ class BuiltinReconstruction:
 
     @property
     def texture_sampler(self):
-        """``sampler(positions, normals, face_index)`` for ``texturing.texture_character``."""
-        return self.sampler
+        """``sampler(positions, normals, face_index) -> (N, 4)`` for ``texturing.texture_character``: the photo's
+        colour and its confidence, baked over the character's vertex colours (``builtin_texture``)."""
+        return None if self.texture is None else self.texture.photo_sampler
 
     @property
     def texture_sampler_verts(self):
@@ -172,10 +173,8 @@ def reconstruct_builtin(photo, person, options=None, progress=None):
     colours = np.full((len(verts), 3), 0.5)
     sampler = None
     if options.texture:
-        R0 = fit.rotmats[0]
-        tex = builtin_texture.texture_surface(verts, faces, photo.rgb, mask, fit.camera, body_axes=R0,
-                                              pelvis=fit.joints[0], no_mirror=head_vertices(model),
-                                              progress=_stage(progress, 0.8, 1.0))
+        tex = builtin_texture.texture_fitted_surface(verts, faces, photo.rgb, person, fit, model,
+                                                     progress=_stage(progress, 0.8, 1.0))
         colours, sampler = tex.vertex_colors, tex.sampler
     t_tex = time.perf_counter()
     sil = silhouette(verts, faces, fit.camera, scale=min(1.0, 1024 / max(mask.shape)))

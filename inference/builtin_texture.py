@@ -1,26 +1,26 @@
-"""Built-in path, step 3: colour the clothed surface from the photo — the front by projection, the back and every
-occluded part by a plausible fill — as per-vertex colours and as a per-texel sampler for ``texturing.bake``.
+"""Built-in path, step 3: colour the clothed surface from the photo — where the photo shows it, the photo's colour
+(its face aligned, its highlights and hard shadows damped); elsewhere a fill built from the same garment region's
+seen colours — as per-vertex colours and as per-texel samplers for ``texturing.bake``.
 
-Front: the mesh is rasterised from the photo camera (z-buffer, ``raster.rasterize``, at the photo's
-resolution up to ``MAX_RASTER``); a surface point is *seen* when it faces the camera, lies on the z-buffer's front
-surface (within ``DEPTH_TOL`` of the depth there) and projects inside the person mask eroded by ``ERODE_FRAC`` of
-the person's height (so no background colour bleeds in at the outline). Near the outline (``BG_BAND_FRAC``), a sample
-whose colour matches the nearest pixel outside the mask is background the mask let in, and is not used. Seen
-points take the photo's colour (bilinear); the confidence fades out towards grazing angles.
+The jobs, one module each:
+- ``texture_parts``: which body part (garment region) each vertex belongs to, and each part's axis;
+- ``texture_visibility``: whether the photo shows a surface point (front-most in the photo camera's z-buffer of the
+  whole posed character, away from occlusion edges between parts that do not touch on the body, inside the person
+  mask, not background);
+- ``texture_face``: the map that puts the photo's eyes, nose and mouth on the head's own;
+- ``texture_light``: highlights and hard shadows damped in the sampled colours;
+- ``texture_fill``: the unseen colours, per part and height, from the part's seen sides (no mirrored front).
 
-Back and occluded parts: each unseen vertex is mirrored through the body's coronal plane (the plane through the
-pelvis spanned by the body's up and left-right axes, from the fitted root orientation); it takes the colour of the
-nearest seen vertex to its mirror image when there is one close enough (``MIRROR_RADIUS``), so the back of the shirt
-continues the shirt and the back of the trousers the trousers (not for ``no_mirror`` vertices: the back of the head
-is propagated from the hair and skin around it rather than given the face). Whatever is still uncoloured (inner
-sides, soles, a mirror image that lands on nothing seen) is filled by harmonic interpolation over the mesh graph
-from the coloured vertices (one sparse solve), so no vertex stays untextured. Grazing-angle vertices blend the photo
-with the fill by their confidence.
-
-``texture_surface(verts, faces, photo_rgb, mask, camera, body_axes)`` returns a :class:`SurfaceTexture` with
-``vertex_colors`` (V×3 sRGB in [0, 1]), ``seen`` (V bool) and :meth:`SurfaceTexture.sampler`, the callback
-``sampler(positions, normals, face_index) -> (N, 3)`` that ``texturing.bake.bake_sampler`` takes: positions in the
-same (photo-pose, camera) frame as ``verts``; it ignores ``face_index``, so it also serves a decimated mesh.
+``texture_surface(verts, faces, photo_rgb, mask, camera, parts=…, axes=…, body=…, face=…)`` works on any mesh in the
+photo pose (camera frame) with a part per vertex; ``texture_fitted_surface`` derives those inputs from the built-in
+fit. The result, a :class:`SurfaceTexture`, has
+- ``vertex_colors`` (V×3 sRGB in [0, 1]): seen colour blended with the fill by the confidence;
+- ``sampler(positions, normals, face_index) -> (N, 3)``: a complete per-point colour for points on the textured
+  surface in the photo pose (the fill looked up from the nearest vertices facing the same way);
+- ``photo_sampler(positions, normals, face_index) -> (N, 4)``: the photo's colour and its confidence (0 where the
+  photo does not show the point), for ``texturing.bake.bake_sampler(..., under=vertex colours)``: the bake puts it
+  over the character's own vertex colours, which decimation carried over in the rest pose, where the parts are
+  apart — so a hidden texel is always filled from its own part, never from a limb that touched it in the photo.
 """
 
 from dataclasses import dataclass, field
@@ -28,80 +28,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .camera import project
-from .raster import rasterize
+from . import texture_face, texture_fill, texture_parts
+from .texture_light import LightDamping
+from .texture_visibility import Visibility, nearest
 from ..rigging.mesh import vertex_normals
 from ..texturing.bake import sample_pixels
-from .builtin_surface import laplacian
 
-MAX_RASTER = 2048       # long side of the visibility raster
-DEPTH_TOL = 0.012       # metres behind the z-buffer's front surface still counted as seen
-ERODE_FRAC = 0.006      # mask erosion, fraction of the person's height (at least 2 px)
-COS_SEEN = 0.12         # n·view below this: not seen
-COS_FULL = 0.35         # n·view above this: full confidence in the photo colour
-BG_BAND_FRAC = 0.03      # within this fraction of the person's height from the mask's outline…
-BG_TOL = 0.08            # …a sample this close to the nearest background colour is treated as background
-MIRROR_RADIUS = 0.06    # metres: the mirror image must land this close to a seen vertex
-
-
-def _nearest(img, xy):
-    H, W = img.shape[:2]
-    c = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, W - 1)
-    r = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, H - 1)
-    inside = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
-    return img[r, c], inside
-
-
-class _Visibility:
-    """The photo camera's z-buffer and the eroded mask, for seen-tests of arbitrary surface points."""
-
-    def __init__(self, verts, faces, mask, camera, photo=None):
-        from scipy.ndimage import binary_erosion, distance_transform_edt
-
-        Hp, Wp = mask.shape
-        s = min(1.0, MAX_RASTER / max(Hp, Wp))
-        self.s = s
-        self.H, self.W = max(1, int(round(Hp * s))), max(1, int(round(Wp * s)))
-        self.camera = camera
-        uv, z = project(verts, camera)
-        _, _, zbuf = rasterize(uv * s, z, faces, self.H, self.W)
-        self.zbuf = zbuf
-        rows = np.nonzero(mask.any(axis=1))[0]
-        hpx = float(rows[-1] - rows[0] + 1) if len(rows) else float(Hp)
-        k = max(2, int(round(ERODE_FRAC * hpx)))
-        self.mask = binary_erosion(mask, iterations=k) if mask.any() else mask
-        if not self.mask.any():
-            self.mask = mask
-        # near the outline, a sample that looks like the background right outside the mask is background that
-        # the person mask let in (between the legs, under the arms): the nearest outside pixel of every pixel
-        self.photo = photo
-        self.band = BG_BAND_FRAC * hpx
-        if photo is not None and mask.any() and (~mask).any():
-            dist, (ri, ci) = distance_transform_edt(mask, return_indices=True)
-            self.edge_dist = dist.astype(np.float32)
-            self.bg_colour = photo[ri, ci].astype(np.float32)
-        else:
-            self.edge_dist = None
-
-    def confidence(self, points, normals):
-        """(uv photo px, confidence in [0, 1]) of points with unit normals (camera frame)."""
-        uv, z = project(points, self.camera)
-        view = -points / np.maximum(np.linalg.norm(points, axis=1, keepdims=True), 1e-12)
-        cosv = np.einsum("nc,nc->n", normals, view)
-        zb, inside = _nearest(self.zbuf, uv * self.s)
-        front = inside & (z <= zb + DEPTH_TOL)
-        in_mask, inside2 = _nearest(self.mask, uv)
-        conf = np.clip((cosv - COS_SEEN) / (COS_FULL - COS_SEEN), 0.0, 1.0)
-        conf = np.where(front & in_mask & inside2, conf, 0.0)
-        if self.edge_dist is not None:
-            cand = np.nonzero(conf > 0)[0]
-            d, _ = _nearest(self.edge_dist, uv[cand])
-            near = cand[d < self.band]
-            if len(near):
-                bgc, _ = _nearest(self.bg_colour, uv[near])
-                col = sample_pixels(self.photo, uv[near])
-                like_bg = np.linalg.norm(col - bgc, axis=1) < BG_TOL
-                conf[near[like_bg]] = 0.0
-        return uv, conf
+NORMAL_AGREE = 0.3   # the standalone sampler's fill comes from vertices whose normals agree this much
 
 
 @dataclass
@@ -109,111 +42,138 @@ class SurfaceTexture:
     vertex_colors: np.ndarray      # (V, 3) sRGB in [0, 1]
     seen: np.ndarray               # (V,) bool: coloured from the photo
     numbers: dict = field(default_factory=dict)
-    _fill: np.ndarray = None       # (V, 3) the back/occlusion fill colours
+    fill: np.ndarray = None        # (V, 3) the fill colours (seen vertices: their photo colour)
+    parts: np.ndarray = None       # (V,) part of each vertex (texture_parts.PARTS)
     _verts: np.ndarray = None
-    _vis: _Visibility = None
+    _normals: np.ndarray = None
+    _vis: Visibility = None
     _photo: np.ndarray = None
+    _warp: object = None
+    _light: object = None
     _tree: object = None
 
+    def photo_colours(self, uv):
+        """The photo's colours for surface points projecting to ``uv`` (N, 2): the face map applied on the head,
+        highlights and shadows damped."""
+        on_head = self._vis.owner_at(uv) == texture_parts.HEAD
+        src = self._warp(uv, on_head)
+        moved = np.any(src != uv, axis=1)
+        if moved.any():   # a warped sample must still land on the person
+            inside, _ = nearest(self._vis.mask, src[moved])
+            src[np.nonzero(moved)[0][~inside]] = uv[moved][~inside]
+        return self._light.damp(sample_pixels(self._photo, src), src)
+
+    def photo_sampler(self, positions, normals, face_index=None):
+        """(N, 4): sRGB photo colour and its confidence for surface points in the photo-pose camera frame (see the
+        module docstring); the colour is 0 where the confidence is 0."""
+        positions = np.asarray(positions, dtype=np.float64)
+        uv, conf = self._vis.confidence(positions, np.asarray(normals, dtype=np.float64))
+        out = np.zeros((len(positions), 4))
+        sel = conf > 0
+        if sel.any():
+            out[sel, :3] = self.photo_colours(uv[sel])
+        out[:, 3] = conf
+        return out
+
     def sampler(self, positions, normals, face_index=None):
-        """Per-texel colours (N×3 sRGB) for surface points in the photo-pose camera frame (see module doc)."""
+        """(N, 3) sRGB colours for points on the textured surface in the photo pose: the photo where seen, blended
+        with the fill of the nearest vertices that face the same way."""
         positions = np.asarray(positions, dtype=np.float64)
         normals = np.asarray(normals, dtype=np.float64)
         if self._tree is None:
             from scipy.spatial import cKDTree
             self._tree = cKDTree(self._verts)
-        d, idx = self._tree.query(positions, k=4)
-        w = 1.0 / np.maximum(d, 1e-6)
+        d, idx = self._tree.query(positions, k=6)
+        agree = np.einsum("nc,nkc->nk", normals, self._normals[idx]) > NORMAL_AGREE
+        agree[:, 0] |= ~agree.any(axis=1)
+        w = agree / np.maximum(d, 1e-6)
         w /= w.sum(axis=1, keepdims=True)
-        fill = np.einsum("nk,nkc->nc", w, self._fill[idx])
-        uv, conf = self._vis.confidence(positions, normals)
-        out = fill.copy()
-        sel = conf > 0
-        if np.any(sel):
-            photo = sample_pixels(self._photo, uv[sel])
-            c = conf[sel, None]
-            out[sel] = c * photo + (1 - c) * fill[sel]
-        return np.clip(out, 0.0, 1.0)
+        fill = np.einsum("nk,nkc->nc", w, self.fill[idx])
+        pc = self.photo_sampler(positions, normals)
+        c = pc[:, 3:]
+        return np.clip(c * pc[:, :3] + (1 - c) * fill, 0.0, 1.0)
 
 
-def _harmonic_fill(faces, n, known, values):
-    """Values on every vertex: ``values`` at ``known``, harmonic (graph Laplacian) elsewhere."""
-    import scipy.sparse as sp
-    from scipy.sparse.linalg import splu
-
-    out = np.zeros((n, values.shape[1]))
-    out[known] = values
-    unknown = np.nonzero(~known)[0]
-    if not len(unknown) or not known.any():
-        if not known.any():
-            out[:] = 0.5
-        return out
-    L = laplacian(faces, n).tocsr()
-    Luu = L[unknown][:, unknown]
-    Luk = L[unknown][:, np.nonzero(known)[0]]
-    # isolated unknown islands (no path to a known vertex) would make Luu singular: regularise lightly
-    Luu = (Luu + sp.identity(len(unknown)) * 1e-6).tocsc()
-    rhs = -(Luk @ values)
-    mean = values.mean(axis=0)
-    sol = splu(Luu).solve(rhs + 1e-6 * mean[None])
-    out[unknown] = sol
-    return out
-
-
-def texture_surface(verts, faces, photo_rgb, mask, camera, body_axes=None, pelvis=None, no_mirror=None,
+def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None, body=None, face=None,
                     progress=None):
-    """Colour ``verts`` (camera frame) from ``photo_rgb`` (H×W×3 float sRGB in [0, 1]).
+    """Colour ``verts`` (photo pose, camera frame) from ``photo_rgb`` (H×W×3 float sRGB in [0, 1]).
 
-    ``body_axes``: 3×3 columns = the body's left, up and forward directions in the camera frame (the fitted root
-    rotation); ``pelvis``: a point of the coronal plane. Both default to a body facing the camera at the mesh's
-    centre. ``no_mirror`` (V bool): vertices whose mirror image is no good guess (the back of the head would get the
-    face): they are filled by propagation from their seen surroundings (hair at the top and sides) only.
+    ``parts`` (V,) part per vertex (``texture_parts.PARTS``; default: all torso); ``axes`` (P, 2, 3) each part's
+    axis (``texture_parts.part_axes``; default: the mesh's vertical extent); ``body``: (verts, faces, parts) of the
+    bare fitted body in the same frame, for the occlusion edges of limbs the surface may have swallowed;
+    ``face``: a ``texture_face.FaceLandmarks`` for the face alignment (None: no alignment).
     """
-    from scipy.spatial import cKDTree
-
     verts = np.asarray(verts, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     photo = np.asarray(photo_rgb, dtype=np.float64)[..., :3]
     mask = np.asarray(mask, dtype=bool)
     n = len(verts)
+    parts = np.full(n, texture_parts.TORSO) if parts is None else np.asarray(parts, dtype=np.int64)
+    if axes is None:
+        lo, hi = verts.min(0), verts.max(0)
+        axes = np.tile(np.array([[0.5 * (lo[0] + hi[0]), lo[1], 0.5 * (lo[2] + hi[2])],
+                                 [0.5 * (lo[0] + hi[0]), hi[1], 0.5 * (lo[2] + hi[2])]]), (len(texture_parts.PARTS),
+                                                                                            1, 1))
     if progress is not None:
         progress(0.0, "Texturing from the photo")
-    vis = _Visibility(verts, faces, mask, camera, photo)
+    vis = Visibility(verts, faces, parts, mask, camera, photo, body)
     normals = vertex_normals(verts, faces)
+
+    def visible(points):   # the head's facial points the z-buffer shows
+        uv, z = project(points, camera)
+        zb, inside = nearest(vis.zbuf, uv * vis.s)
+        return inside & (z <= zb + 0.02)
+    warp = texture_face.FaceWarp(face, camera, visible)
+    tex = SurfaceTexture(vertex_colors=None, seen=None, parts=parts, _verts=verts, _normals=normals, _vis=vis,
+                         _photo=photo, _warp=warp, _light=LightDamping(photo, mask, vis.height_px))
     uv, conf = vis.confidence(verts, normals)
     seen = conf > 0
     colours = np.zeros((n, 3))
     if seen.any():
-        colours[seen] = sample_pixels(photo, uv[seen])
-    # back fill: mirror through the coronal plane, take the nearest confidently seen vertex
-    axes = np.eye(3) if body_axes is None else np.asarray(body_axes, dtype=np.float64)
-    forward = axes[:, 2] / np.linalg.norm(axes[:, 2])
-    centre = verts.mean(axis=0) if pelvis is None else np.asarray(pelvis, dtype=np.float64)
-    fill = np.zeros((n, 3))
-    have = np.zeros(n, bool)
-    good = conf >= 0.5
-    if good.any():
-        d = (verts - centre) @ forward
-        mirrored = verts - 2.0 * d[:, None] * forward[None]
-        tree = cKDTree(verts[good])
-        dist, j = tree.query(mirrored, k=1, distance_upper_bound=MIRROR_RADIUS)
-        ok = np.isfinite(dist)
-        if no_mirror is not None:
-            ok &= ~np.asarray(no_mirror, dtype=bool)
-        src = np.nonzero(good)[0]
-        fill[ok] = colours[src[j[ok]]]
-        have = ok
-    # seen vertices keep their own photo colour as the fill (continuity across the seen/unseen border)
-    fill[good] = colours[good]
-    have = have | good
+        colours[seen] = tex.photo_colours(uv[seen])
     if progress is not None:
-        progress(0.6, "Filling the back and occluded parts")
-    fill = _harmonic_fill(faces, n, have, fill[have])
+        progress(0.5, "Filling the back and hidden parts")
+    head_levels = None
+    if face is not None:   # the mouth's level on the head's axis, for the hair at the back of the head
+        mouth = np.isin(face.landmark_ids, (9, 10))
+        if mouth.any():
+            s, _ = texture_parts.part_coordinates(face.head_points[mouth], np.full(int(mouth.sum()),
+                                                                                   texture_parts.HEAD), axes)
+            head_levels = float(s.mean())
+    fill, _ = texture_fill.fill_colours(verts, faces, parts, axes, colours, conf, head_levels)
     c = conf[:, None]
-    vertex_colors = np.clip(c * colours + (1 - c) * fill, 0.0, 1.0)
-    numbers = {"seen_fraction": float(seen.mean()), "mirrored_fraction": float((have & ~good).mean()),
-               "propagated_fraction": float((~have).mean())}
+    tex.vertex_colors = np.clip(c * colours + (1 - c) * fill, 0.0, 1.0)
+    tex.seen = seen
+    tex.fill = fill
+    tex.numbers = {"seen_fraction": float(seen.mean()),
+                   "occlusion_band_fraction": float(vis.band[vis.band_cover].mean()) if vis.band_cover.any()
+                   else 0.0,
+                   "face_aligned": bool(warp.active), **warp.numbers}
     if progress is not None:
         progress(1.0, "Texturing from the photo")
-    return SurfaceTexture(vertex_colors=vertex_colors, seen=seen, numbers=numbers, _fill=fill, _verts=verts,
-                          _vis=vis, _photo=photo)
+    return tex
+
+
+def surface_parts(model, verts, body_verts):
+    """(V,) part per surface vertex: the model's own (dominant bone) when the surface has the body's topology,
+    else that of the nearest body vertex."""
+    body_parts = texture_parts.vertex_parts(model.weights, model.joint_names)
+    if len(verts) == len(body_parts):
+        return body_parts
+    from scipy.spatial import cKDTree
+    return body_parts[cKDTree(body_verts).query(verts)[1]]
+
+
+def texture_fitted_surface(verts, faces, photo_rgb, person, fit, model, progress=None):
+    """``texture_surface`` for the built-in path's clothed surface (photo pose, camera frame) from its fit: parts by
+    the body's bones, axes from the posed joints, the bare body for occlusion edges, BlazePose's face landmarks on
+    the head's facial points."""
+    parts = surface_parts(model, verts, fit.verts)
+    body_parts = texture_parts.vertex_parts(model.weights, model.joint_names)
+    same = len(verts) == len(body_parts)
+    pts, ids = texture_face.face_points(verts if same else fit.verts)
+    face = texture_face.FaceLandmarks(photo_px=person.landmarks2d, visibility=person.visibility, head_points=pts,
+                                      landmark_ids=ids)
+    return texture_surface(verts, faces, photo_rgb, person.mask, fit.camera, parts=parts,
+                           axes=texture_parts.part_axes(model.joint_names, fit.joints),
+                           body=(fit.verts, fit.faces, body_parts), face=face, progress=progress)

@@ -236,11 +236,13 @@ def texel_surface(texels, verts, faces, normals=None):
 
 
 def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progress=None, chunk=1 << 18,
-                 texels=None):
+                 texels=None, under=None):
     """Bake colours given by ``sampler(positions (N, 3), normals (N, 3), face_index (N,))`` per texel.
 
-    The sampler returns sRGB colours in [0, 1], (N, 3), or (N, 4) with alpha. It is called in chunks of at
-    most ``chunk`` texels; positions and normals are barycentric on the mesh (normals from the vertex
+    The sampler returns sRGB colours in [0, 1], (N, 3), or (N, 4) with a fourth channel: the image's alpha, or, when
+    ``under`` (per-vertex (V, 3) sRGB colours of the mesh) is given, the weight of the sampled colour over those
+    vertex colours interpolated at the texel (in linear light; the image is then opaque). It is called in chunks of
+    at most ``chunk`` texels; positions and normals are barycentric on the mesh (normals from the vertex
     normals, renormalised). ``verts`` may be any placement of the same topology — e.g. the mesh posed as
     in the photo, so the sampler can project positions straight into the photo — the UVs only depend on
     the faces. Returns a ``BakeResult``.
@@ -251,12 +253,21 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
     n = len(pos)
     lin = np.zeros((n, 3))
     alpha = None
+    base = None
+    if under is not None:
+        col = np.asarray(under, dtype=np.float64)
+        if col.ndim != 2 or col.shape[1] < 3 or len(col) != len(verts):
+            raise InputError(f"Vertex colours under the sampler must be (V, 3) for the mesh, got {col.shape}.")
+        base = _interpolate(texels, srgb_to_linear(col[:, :3])[np.asarray(faces, dtype=np.int64)].astype(np.float32))
     for s in range(0, n, chunk):
         out = np.asarray(sampler(pos[s:s + chunk], nrm[s:s + chunk], texels.face[s:s + chunk]), dtype=np.float64)
         if out.ndim != 2 or out.shape[0] != min(chunk, n - s) or out.shape[1] not in (3, 4):
             raise InputError(f"The colour sampler returned {out.shape}; expected (N, 3) or (N, 4).")
         lin[s:s + chunk] = srgb_to_linear(np.clip(out[:, :3], 0.0, 1.0))
-        if out.shape[1] == 4:
+        if out.shape[1] == 4 and base is not None:
+            w = np.clip(out[:, 3:4], 0.0, 1.0)
+            lin[s:s + chunk] = w * lin[s:s + chunk] + (1.0 - w) * base[s:s + chunk]
+        elif out.shape[1] == 4:
             if alpha is None:
                 alpha = np.ones(n)
             alpha[s:s + chunk] = out[:, 3]

@@ -14,7 +14,9 @@ def texture_character(character, texture_size=2048, target_faces=40000, sampler=
 
     Colours come from ``sampler(positions, normals, face_index) -> (N, 3|4) sRGB`` when given (positions on
     ``sampler_verts(decimated_character)`` if that is given, e.g. the mesh posed as in the photo, else on the
-    rest mesh), otherwise from the character's ``vertex_colors``. Vertex colours are kept on the record.
+    rest mesh; a fourth channel is the sampled colour's weight over the decimated character's vertex colours,
+    which decimation carried over from the closest point in the rest pose), otherwise from the character's
+    ``vertex_colors``. Vertex colours are kept on the record.
     """
     def sub(lo, hi):
         if progress is None:
@@ -29,7 +31,7 @@ def texture_character(character, texture_size=2048, target_faces=40000, sampler=
     if sampler is not None:
         verts = ch.rest_verts if sampler_verts is None else sampler_verts(ch)
         res = bake.bake_sampler(atlas.loop_uvs, ch.faces, verts, sampler, size=texture_size,
-                                progress=sub(0.5, 1.0))
+                                progress=sub(0.5, 1.0), under=ch.vertex_colors)
     else:
         res = bake.bake_vertex_colors(atlas.loop_uvs, ch.faces, ch.vertex_colors, size=texture_size,
                                       progress=sub(0.5, 1.0))

@@ -1,0 +1,82 @@
+"""The photo's light taken out of the colours before they are baked: specular highlights and hard shadows damped, so
+a character that Blender lights again is not lit twice (white patches on dark trousers, a black shadow under an arm).
+
+Reference: the local median luminance of the person, over a disc of ``REF_FRAC`` of the person's height, computed on
+a small copy of the person's box (at most ``REF_SIDE`` pixels) with the background replaced by the nearest person
+pixel, so the outline does not drag it down. A colour's ratio to that reference says how much brighter or darker than
+its surroundings it is:
+- above ``HI`` it is taken for a highlight: light reflected off the surface is white (the dichromatic model), so the
+  excess is *subtracted* in equal parts from the three linear channels (as far as the darkest allows; the rest
+  scaled), bringing back the diffuse colour's saturation; what is kept of the excess is ``HI_KEEP`` (a print stays
+  brighter than its surroundings, just less than a glare does);
+- below ``LO`` it is taken for a hard shadow: shading multiplies the albedo, so the colour is *scaled* up, keeping
+  ``LO_KEEP`` of the deficit, and by at most ``MAX_GAIN``.
+Everything in between (the garment's own pattern, soft shading) is untouched. Corrections are a pointwise function
+of the sampled colour and the reference at its pixel, applied to the colours as they are sampled (no full-size copy
+of a large photo is made).
+"""
+
+import numpy as np
+
+from ..texturing.bake import sample_pixels
+from ..texturing.colour import linear_to_srgb, srgb_to_linear
+
+REF_SIDE = 384
+REF_FRAC = 0.05
+HI, HI_KEEP = 1.6, 0.35
+LO, LO_KEEP = 0.45, 0.6
+MAX_GAIN = 1.8
+_LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+
+class LightDamping:
+    """Local luminance reference of the person in a photo, and ``damp(colours, uv)`` (see the module docstring)."""
+
+    def __init__(self, photo, mask, height_px):
+        from scipy.ndimage import distance_transform_edt, median_filter
+
+        from .person import box_downscale
+
+        self.active = bool(mask.any())
+        if not self.active:
+            return
+        rows = np.nonzero(mask.any(axis=1))[0]
+        cols = np.nonzero(mask.any(axis=0))[0]
+        y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        f = max(1, int(np.ceil(max(y1 - y0, x1 - x0) / REF_SIDE)))
+        small = srgb_to_linear(box_downscale(np.asarray(photo[y0:y1, x0:x1, :3]), f)) @ _LUMA
+        small = np.log(np.maximum(small, 1e-4)).astype(np.float32)
+        m = box_downscale(mask[y0:y1, x0:x1].astype(np.float32), f) > 0.5
+        if not m.any():
+            self.active = False
+            return
+        if (~m).any():
+            _, (ri, ci) = distance_transform_edt(~m, return_indices=True)
+            small = small[ri, ci]
+        size = max(3, int(round(REF_FRAC * height_px / f)) | 1)
+        self.ref = median_filter(small, size=size, mode="nearest")
+        self.origin = np.array([x0, y0], dtype=np.float64)
+        self.f = f
+
+    def damp(self, colours, uv):
+        """``colours`` (N, 3 sRGB, sampled at photo pixels ``uv`` N×2) with highlights and hard shadows damped."""
+        if not self.active or not len(colours):
+            return colours
+        lin = srgb_to_linear(colours)
+        Y = np.maximum(lin @ _LUMA, 1e-6)
+        ref = np.exp(sample_pixels(self.ref[..., None], (np.asarray(uv) - self.origin) / self.f)[:, 0])
+        r = Y / ref
+        out = lin.copy()
+        hi = r > HI
+        if hi.any():
+            target = ref[hi] * (HI + (r[hi] - HI) * HI_KEEP)
+            excess = Y[hi] - target
+            grey = np.minimum(excess, lin[hi].min(axis=1))             # white light removed, as far as it goes
+            rest = np.maximum(lin[hi] - grey[:, None], 0.0)
+            Yr = np.maximum(rest @ _LUMA, 1e-6)
+            out[hi] = rest * np.minimum(1.0, target / Yr)[:, None]
+        lo = r < LO
+        if lo.any():
+            target = ref[lo] * (LO - (LO - r[lo]) * LO_KEEP)
+            out[lo] = lin[lo] * np.minimum(target / Y[lo], MAX_GAIN)[:, None]
+        return linear_to_srgb(np.clip(out, 0.0, 1.0))

@@ -1,0 +1,212 @@
+"""Which surface points the photo shows: the photo camera's z-buffer of the whole posed character, with the part
+that owns every pixel, the occlusion edges between parts that do not touch on the body, the eroded person mask and
+the background the mask let in.
+
+A surface point (camera frame, with its unit normal) is *seen*, with a confidence in [0, 1], when
+- it faces the camera (n·view above ``COS_SEEN``; full confidence from ``COS_FULL``),
+- it is the front-most surface at its pixel: its depth is at most the z-buffer's there plus ``DEPTH_TOL`` (and the
+  z-buffer's own slope over one pixel, capped at ``SLOPE_CAP``, so grazing surfaces are not lost to quantisation),
+- it does not lie within ``BAND_FRAC`` of the person's height of a pixel owned by a part that is not adjacent on the
+  body (``texture_parts.ADJACENT``) and is in front of it or close behind (``BEHIND``): the photo's hand on a chest
+  or a forearm across a belly never sits exactly where the fitted character has it, so the chest's texels around
+  the character's hand might be the photo's hand; they are left to the fill instead. The owner map is taken from
+  the textured surface and, when given, from the bare fitted body too (a surface shaped out to the silhouette may
+  swallow a hand resting on the belly, which the body still has in front),
+- it projects inside the person mask eroded by ``ERODE_FRAC`` of the person's height, and, within ``BG_BAND_FRAC``
+  of the outline, its colour is not that of the nearest background pixel (``BG_TOL``).
+"""
+
+import numpy as np
+
+from .camera import project
+from .raster import rasterize
+from . import texture_parts
+from ..texturing.bake import sample_pixels
+
+MAX_RASTER = 2048       # long side of the visibility raster
+BAND_RASTER = 512       # long side of the raster the occlusion bands are computed on
+DEPTH_TOL = 0.01        # metres behind the z-buffer's front surface still counted as seen
+SLOPE_CAP = 0.02        # metres: most the z-buffer's slope over a pixel adds to the tolerance
+ERODE_FRAC = 0.006      # mask erosion, fraction of the person's height (at least 2 px)
+COS_SEEN = 0.12         # n·view below this: not seen
+COS_FULL = 0.35         # n·view above this: full confidence in the photo colour
+BG_BAND_FRAC = 0.03     # within this fraction of the person's height from the mask's outline…
+BG_TOL = 0.08           # …a sample this close to the nearest background colour is treated as background
+BAND_FRAC = 0.015       # occlusion band around a non-adjacent part in front, fraction of the person's height
+BEHIND = 0.05           # metres: a non-adjacent part up to this far behind still makes a band
+OCCLUDER_FRAC = 0.05    # beyond the band, photo pixels of the occluder's colour this close (fraction of height)…
+OCCLUDER_TOL = 0.15     # …within this sRGB distance of the occluder's median colour are the occluder too
+
+
+def nearest(img, xy):
+    """Nearest-pixel lookup of ``img`` at continuous pixel coordinates ``xy`` (N, 2), and whether each is inside."""
+    H, W = img.shape[:2]
+    c = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, W - 1)
+    r = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, H - 1)
+    inside = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
+    return img[r, c], inside
+
+
+def owner_raster(verts, faces, parts, camera, H, W, scale):
+    """Z-buffer (H×W, inf = empty) and the part owning each pixel (H×W, -1 = empty) of a camera-frame mesh."""
+    uv, z = project(verts, camera)
+    fid, bary, zbuf = rasterize(uv * scale, z, faces, H, W)
+    owner = np.full((H, W), -1, np.int64)
+    cov = fid >= 0
+    if cov.any():
+        corner = np.asarray(faces)[fid[cov], np.argmax(bary[cov], axis=1)]
+        owner[cov] = np.asarray(parts)[corner]
+    return zbuf, owner
+
+
+def _near_parts(zbuf, owner, radius_px):
+    """For every part h present: (box, incompatible-owner pixels, pixels within ``radius_px`` of h's pixels that
+    are at most ``BEHIND`` in front of h's nearest depth there), each part filtered over its own box grown by the
+    radius only."""
+    from scipy.ndimage import minimum_filter
+
+    ok = texture_parts.compatible()
+    r = int(np.ceil(radius_px))
+    H, W = owner.shape
+    for h in np.unique(owner):
+        if h < 0 or r < 1:
+            continue
+        rows = np.nonzero((owner == h).any(axis=1))[0]
+        cols = np.nonzero((owner == h).any(axis=0))[0]
+        y0, y1 = max(rows[0] - r, 0), min(rows[-1] + r + 1, H)
+        x0, x1 = max(cols[0] - r, 0), min(cols[-1] + r + 1, W)
+        o, z = owner[y0:y1, x0:x1], zbuf[y0:y1, x0:x1]
+        cand = (o >= 0) & ~ok[h][np.maximum(o, 0)]
+        if not cand.any():
+            continue
+        d = np.where(o == h, z, np.inf).astype(np.float32)
+        near = minimum_filter(d, size=2 * r + 1, mode="constant", cval=np.inf) < z + BEHIND
+        yield h, (slice(y0, y1), slice(x0, x1)), cand, near
+
+
+def occlusion_band(zbuf, owner, radius_px):
+    """H×W bool: pixels within ``radius_px`` of a pixel of a non-adjacent part that is in front of them or at most
+    ``BEHIND`` behind."""
+    band = np.zeros(owner.shape, bool)
+    for _, box, cand, near in _near_parts(zbuf, owner, radius_px):
+        band[box] |= cand & near
+    return band
+
+
+def occluder_coloured(photo, zbuf, owner, radius_px, part_colours):
+    """H×W bool: pixels within ``radius_px`` of a non-adjacent part h in front (as ``occlusion_band``) whose photo
+    colour is within ``OCCLUDER_TOL`` of h's median colour and nearer to it than to their own part's: the photo's
+    hand a little beyond the character's hand."""
+    hit = np.zeros(owner.shape, bool)
+    for h, box, cand, near in _near_parts(zbuf, owner, radius_px):
+        if h not in part_colours:
+            continue
+        col = photo[box]
+        d_h = np.linalg.norm(col - part_colours[h], axis=-1)
+        o = owner[box]
+        own = np.full(o.shape, np.inf)
+        for p, c in part_colours.items():
+            sel = o == p
+            if sel.any():
+                own[sel] = np.linalg.norm(col[sel] - c, axis=-1)
+        hit[box] |= cand & near & (d_h < OCCLUDER_TOL) & (d_h < own)
+    return hit
+
+
+def part_colours(photo, owner, min_pixels=30):
+    """Median photo colour of the pixels each part owns (parts with at least ``min_pixels``)."""
+    out = {}
+    for p in np.unique(owner):
+        sel = owner == p
+        if p >= 0 and sel.sum() >= min_pixels:
+            out[int(p)] = np.median(photo[sel], axis=0)
+    return out
+
+
+def resample_photo(photo, H, W):
+    """The photo at the pixel centres of an H×W raster over the same view (bilinear)."""
+    Hp, Wp = photo.shape[:2]
+    yy, xx = np.meshgrid((np.arange(H) + 0.5) * Hp / H, (np.arange(W) + 0.5) * Wp / W, indexing="ij")
+    return sample_pixels(photo, np.stack([xx.ravel(), yy.ravel()], 1)).reshape(H, W, -1)
+
+
+class Visibility:
+    """The photo camera's view of the posed character (see the module docstring); ``confidence`` tests points."""
+
+    def __init__(self, verts, faces, parts, mask, camera, photo=None, body=None):
+        from scipy.ndimage import binary_erosion, distance_transform_edt
+
+        Hp, Wp = mask.shape
+        s = min(1.0, MAX_RASTER / max(Hp, Wp))
+        self.s = s
+        self.H, self.W = max(1, int(round(Hp * s))), max(1, int(round(Wp * s)))
+        self.camera = camera
+        zbuf, owner = owner_raster(verts, faces, parts, camera, self.H, self.W, s)
+        self.zbuf, self.owner = zbuf, owner
+        # slope of the depth over one pixel (capped): grazing surfaces keep their texels
+        gy, gx = np.gradient(np.where(np.isfinite(zbuf), zbuf, np.nan))
+        slope = np.nan_to_num(np.hypot(gx, gy), nan=SLOPE_CAP)
+        self.tol = (DEPTH_TOL + np.minimum(slope, SLOPE_CAP)).astype(np.float32)
+        rows = np.nonzero(mask.any(axis=1))[0]
+        hpx = float(rows[-1] - rows[0] + 1) if len(rows) else float(Hp)
+        self.height_px = hpx
+        # occlusion bands on a raster of at most BAND_RASTER (they are many pixels wide)
+        sb = min(1.0, BAND_RASTER / max(Hp, Wp))
+        Hb, Wb = max(1, int(round(Hp * sb))), max(1, int(round(Wp * sb)))
+        self.sb = sb
+        rasters = [owner_raster(verts, faces, parts, camera, Hb, Wb, sb)]
+        if body is not None:
+            rasters.append(owner_raster(body[0], body[1], body[2], camera, Hb, Wb, sb))
+        self.band = np.zeros((Hb, Wb), bool)
+        self.band_cover = rasters[0][1] >= 0
+        for zb, ob in rasters:
+            self.band |= occlusion_band(zb, ob, BAND_FRAC * hpx * sb)
+        if photo is not None:
+            small = resample_photo(photo, Hb, Wb)
+            colours = part_colours(small, rasters[0][1])
+            for zb, ob in rasters:
+                self.band |= occluder_coloured(small, zb, ob, OCCLUDER_FRAC * hpx * sb, colours)
+        k = max(2, int(round(ERODE_FRAC * hpx)))
+        self.mask = binary_erosion(mask, iterations=k) if mask.any() else mask
+        if not self.mask.any():
+            self.mask = mask
+        # near the outline, a sample that looks like the background right outside the mask is background that
+        # the person mask let in (between the legs, under the arms): the nearest outside pixel of every pixel
+        self.photo = photo
+        self.bg_band = BG_BAND_FRAC * hpx
+        if photo is not None and mask.any() and (~mask).any():
+            dist, (ri, ci) = distance_transform_edt(mask, return_indices=True)
+            self.edge_dist = dist.astype(np.float32)
+            self.bg_colour = photo[ri, ci].astype(np.float32)
+        else:
+            self.edge_dist = None
+
+    def owner_at(self, uv):
+        """Part owning the photo pixels ``uv`` (N, 2) in the z-buffer (-1: none)."""
+        o, inside = nearest(self.owner, uv * self.s)
+        return np.where(inside, o, -1)
+
+    def confidence(self, points, normals):
+        """(uv photo px, confidence in [0, 1]) of camera-frame points with unit normals."""
+        uv, z = project(points, self.camera)
+        view = -points / np.maximum(np.linalg.norm(points, axis=1, keepdims=True), 1e-12)
+        cosv = np.einsum("nc,nc->n", normals, view)
+        conf = np.clip((cosv - COS_SEEN) / (COS_FULL - COS_SEEN), 0.0, 1.0)
+        cand = np.nonzero(conf > 0)[0]
+        xy = uv[cand] * self.s
+        zb, inside = nearest(self.zbuf, xy)
+        tol, _ = nearest(self.tol, xy)
+        band, _ = nearest(self.band, uv[cand] * self.sb)
+        in_mask, inside2 = nearest(self.mask, uv[cand])
+        ok = inside & inside2 & in_mask & ~band & (z[cand] <= zb + tol)
+        conf[cand[~ok]] = 0.0
+        if self.edge_dist is not None:
+            cand = cand[ok]
+            d, _ = nearest(self.edge_dist, uv[cand])
+            near = cand[d < self.bg_band]
+            if len(near):
+                bgc, _ = nearest(self.bg_colour, uv[near])
+                col = sample_pixels(self.photo, uv[near])
+                like_bg = np.linalg.norm(col - bgc, axis=1) < BG_TOL
+                conf[near[like_bg]] = 0.0
+        return uv, conf
