@@ -35,6 +35,8 @@ from ..rigging.mesh import vertex_normals
 from ..texturing.bake import sample_pixels
 
 NORMAL_AGREE = 0.3   # the standalone sampler's fill comes from vertices whose normals agree this much
+HAIR_ROWS = 3        # the top of the head in the photo: this many pixels below the outline…
+HAIR_REACH = 0.3     # …found this fraction of the fitted head's height above it at most
 
 
 @dataclass
@@ -44,6 +46,7 @@ class SurfaceTexture:
     numbers: dict = field(default_factory=dict)
     fill: np.ndarray = None        # (V, 3) the fill colours (seen vertices: their photo colour)
     parts: np.ndarray = None       # (V,) part of each vertex (texture_parts.PARTS)
+    axes: np.ndarray = None        # (P, 2, 3) each part's axis (texture_parts.part_axes)
     _verts: np.ndarray = None
     _normals: np.ndarray = None
     _vis: Visibility = None
@@ -124,7 +127,7 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
         zb, inside = nearest(vis.zbuf, uv * vis.s)
         return inside & (z <= zb + 0.02)
     warp = texture_face.FaceWarp(face, camera, visible)
-    tex = SurfaceTexture(vertex_colors=None, seen=None, parts=parts, _verts=verts, _normals=normals, _vis=vis,
+    tex = SurfaceTexture(vertex_colors=None, seen=None, parts=parts, axes=axes, _verts=verts, _normals=normals, _vis=vis,
                          _photo=photo, _warp=warp, _light=LightDamping(photo, mask, vis.height_px))
     uv, conf = vis.confidence(verts, normals)
     seen = conf > 0
@@ -137,10 +140,11 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
     if face is not None:   # the mouth's level on the head's axis, for the hair at the back of the head
         mouth = np.isin(face.landmark_ids, (9, 10))
         if mouth.any():
-            s, _ = texture_parts.part_coordinates(face.head_points[mouth], np.full(int(mouth.sum()),
+            s, _, _ = texture_parts.part_coordinates(face.head_points[mouth], np.full(int(mouth.sum()),
                                                                                    texture_parts.HEAD), axes)
             head_levels = float(s.mean())
-    fill, _ = texture_fill.fill_colours(verts, faces, parts, axes, colours, conf, head_levels)
+    fill, _ = texture_fill.fill_colours(verts, faces, parts, axes, colours, conf, normals, head_levels,
+                                        hair=top_of_head_colour(vis, photo, mask))
     c = conf[:, None]
     tex.vertex_colors = np.clip(c * colours + (1 - c) * fill, 0.0, 1.0)
     tex.seen = seen
@@ -152,6 +156,30 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
     if progress is not None:
         progress(1.0, "Texturing from the photo")
     return tex
+
+
+def top_of_head_colour(vis, photo, mask):
+    """The photo's colour along the top of the head's outline: in each photo column over the middle of the fitted
+    head, the ``HAIR_ROWS`` person pixels from the second below the mask's top edge (hair, or a bald scalp; a camera at chest
+    height hardly sees the top of the head itself, only its outline). None when the head is not in view."""
+    rows, cols = np.nonzero(vis.owner == texture_parts.HEAD)
+    if len(rows) < 20:
+        return None
+    r0, r1 = rows.min() / vis.s, rows.max() / vis.s
+    c0, c1 = np.percentile(cols, [20, 80]) / vis.s
+    r0, r1 = int(max(r0 - HAIR_REACH * (r1 - r0), 0)), int(r0 + 0.5 * (r1 - r0))
+    c0, c1 = int(c0), int(c1) + 1
+    sub = mask[r0:r1, c0:c1]
+    has = sub.any(axis=0)
+    if has.sum() < 3:
+        return None
+    first = np.argmax(sub, axis=0)[has] + r0
+    cc = np.arange(c0, c1)[has]
+    rr = (first[:, None] + 2 + np.arange(HAIR_ROWS)[None]).ravel()   # the edge row itself blends
+    cc = np.repeat(cc, HAIR_ROWS)
+    ok = rr < mask.shape[0]
+    ok[ok] = mask[rr[ok], cc[ok]]
+    return np.median(photo[rr[ok], cc[ok]], axis=0) if ok.sum() >= 5 else None
 
 
 def surface_parts(model, verts, body_verts):
@@ -174,6 +202,11 @@ def texture_fitted_surface(verts, faces, photo_rgb, person, fit, model, progress
     pts, ids = texture_face.face_points(verts if same else fit.verts)
     face = texture_face.FaceLandmarks(photo_px=person.landmarks2d, visibility=person.visibility, head_points=pts,
                                       landmark_ids=ids)
+    from ..rigging.unpose import world_rotations
+
+    names = list(model.joint_names)
+    head_up = world_rotations(fit.rotmats, model.parents)[names.index("head")] @ np.array([0.0, 1.0, 0.0]) \
+        if "head" in names else None
     return texture_surface(verts, faces, photo_rgb, person.mask, fit.camera, parts=parts,
-                           axes=texture_parts.part_axes(model.joint_names, fit.joints),
+                           axes=texture_parts.part_axes(model.joint_names, fit.joints, head_up),
                            body=(fit.verts, fit.faces, body_parts), face=face, progress=progress)

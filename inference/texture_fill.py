@@ -9,18 +9,22 @@ waistband, a sleeve's hem and the hairline stay at their heights), the *dominant
    What the photo shows at a garment's sides continues round its back, while openings, prints, buttons, straps and
    faces sit on the front;
 2. consecutive bands whose side colours are one garment under other light (``same_garment``: brighter or darker,
-   same hue) form a run (a shirt, then the trousers from the waistband down); each run takes the median of its seen
-   colours of any azimuth that match their band's side colour, weighted towards the middle of the front
-   (``FRONT_FLOOR`` + cos azimuth): the garment as the front shows it, lit from the camera's side rather than at a
-   grazing angle — as the back would be in a photo taken from behind — without the features that differ from it.
-A band without side colours of its own takes the nearest bands' values along the axis.
+   same hue) form a run (a shirt, then the trousers from the waistband down); each run takes the median of the seen
+   colours, of any azimuth, of this part and the parts it joins (the trousers on the hips and the thighs) that are
+   that garment, weighted towards the middle of the front (``FRONT_FLOOR`` + cos azimuth): the garment as the front
+   shows it, lit from the camera's side rather than at a grazing angle — as the back would be in a photo taken
+   from behind — without the features that differ from it.
+A band without side colours of its own takes the nearest bands' values along the axis. The photo's light (the
+garments' seen brightness against their front colour by surface direction, ``Matcap``) then shades the dominant
+colour, facing-away points as if turned to the camera: a statistic of the front, not a copy of it.
 The bands are then smoothed along the axis (a running median over ``SMOOTH_BANDS``, which keeps steps such as a
 hem). A part the photo does not show at all takes its left/right counterpart's profile, else the median of
 everything seen.
 
 The head (with the neck) has one more rule: the back of the head is hair down to the mouth's level for anyone whose
 top of the head shows hair (short hair covers the back of the skull to the nape even where the sides show ears),
-so those bands take the colour of the top of the head (``HAIR_TOP_M``; a bald head gives skin); below, the side rule
+so those bands take the colour of the top of the head (``hair``: what the photo shows at the head's top outline; a
+bald head gives skin); below, the side rule
 applies (long hair seen at the sides of the neck carries over the back of the neck, a bare neck stays skin).
 
 The fill of an unseen vertex is its dominant colour plus the residual of the seen colours around it (photo minus
@@ -31,7 +35,7 @@ centimetres instead of being copied onto the back.
 
 import numpy as np
 
-from .texture_parts import HEAD, PARTS, mirror_part, part_coordinates
+from .texture_parts import HEAD, PARTS, TORSO, compatible, mirror_part, part_coordinates
 
 BIN_M = 0.02        # metres along a part's axis per band of statistics
 RIM_PERCENTILE = 90.0  # a part's seen azimuths: this percentile is its rim…
@@ -39,9 +43,12 @@ RIM_FROM = 0.5      # …and a seen sample's weight in the side statistics rises
 MIN_RIM_WEIGHT = 0.5  # a band with less side weight takes its neighbours' statistics
 LIGHT_RATIO = 1.8   # a seen colour is the side's garment if brighter or darker by less than this factor…
 HUE_TOL = 0.2      # …and its channels' log ratios differ from the side colour's by less than this
-FRONT_FLOOR = 0.1   # a garment's front colour: its seen colours weighted by cos azimuth plus this
+FRONT_FLOOR = 0.1   # a garment's front colour: its seen colours weighted by cos azimuth plus this…
+MIN_FRONT_WEIGHT = 1.0  # …from the run's own bands when they weigh this much, else with the parts it joins
+MATCAP_BINS = 8             # the photo's light, measured in bins of the normal's camera-frame (x, y)…
+MIN_SHADE_SAMPLES = 5       # …with at least this many samples; its factor stays between these:
+SHADE_MIN, SHADE_MAX = 0.3, 1.5
 SMOOTH_BANDS = 5
-HAIR_TOP_M = 0.04   # the top of the head: this far below its highest point
 DECAY_M = 0.04      # metres over which the seen residual fades into the unseen area
 SEEN_CONF = 0.5     # vertices at least this confident count as seen
 
@@ -71,24 +78,31 @@ def _spread(centres, med, valid):
     return np.stack([np.interp(centres, centres[valid], med[valid, c]) for c in range(med.shape[1])], 1)
 
 
-def same_garment(colours, ref):
+def same_garment(colours, ref, light_ratio=None):
     """(N,) bool: ``colours`` could be ``ref`` (both (N, 3) sRGB) under other light: in log space, the shift shared by
-    the three channels (shading) is under ``LIGHT_RATIO`` and what differs between the channels under ``HUE_TOL``."""
+    the three channels (shading) is under ``light_ratio`` (default ``LIGHT_RATIO``) and what differs between the
+    channels under ``HUE_TOL``."""
     d = np.log(colours + 0.02) - np.log(ref + 0.02)
     shade = d.mean(axis=1)
-    return (np.abs(shade) < np.log(LIGHT_RATIO)) & (np.abs(d - shade[:, None]).max(axis=1) < HUE_TOL)
+    return (np.abs(shade) < np.log(light_ratio or LIGHT_RATIO)) & (np.abs(d - shade[:, None]).max(axis=1) < HUE_TOL)
 
 
-def _profile(s, az, seen, colours, lo, nb):
-    """(B, 3) dominant colours of one part's bands (module docstring, steps 1–2), or None without seen colours."""
+def _sides(s, az, seen, colours, lo, nb, cap=None):
+    """One part's bands (module docstring, step 1): the side colour of each band, whether it has one of its own, and
+    the run of one garment it belongs to (-1: none); None without seen side colours. ``cap``: bands above this
+    point of the axis take the statistics of the bands below it (the torso above the shoulders: at the base of the
+    neck a collar or an opening fills the view, and its sides are the shoulders' tops)."""
     if not seen.any():
         return None
     b = np.clip(((s - lo) / BIN_M).astype(np.int64), 0, nb - 1)
+    centres = lo + (np.arange(nb) + 0.5) * BIN_M
     ref = max(np.percentile(az[seen], RIM_PERCENTILE), 1.0)
     rim = np.clip((az - RIM_FROM * ref) / ((1.0 - RIM_FROM) * ref), 0.0, 1.0)
     sel = seen & (rim > 0)
     side, tot = weighted_median(b[sel], colours[sel], rim[sel], nb)
     valid = tot >= MIN_RIM_WEIGHT
+    if cap is not None and (valid & (centres <= cap)).any():
+        valid &= centres <= cap
     if not valid.any():
         valid = tot > 0
         if not valid.any():
@@ -102,55 +116,131 @@ def _profile(s, az, seen, colours, lo, nb):
             run[k] = run.max() + 1
         else:
             run[k] = run.max()
-    # the garment as the front shows it: its seen colours of any azimuth over the whole run, towards the middle
-    pick = seen & valid[b]
-    pick[pick] = same_garment(colours[pick], side[b[pick]])
-    front = FRONT_FLOOR + np.clip(np.cos(np.radians(az[pick])), 0.0, 1.0)
-    med, tot = weighted_median(run[b[pick]], colours[pick], front, int(run.max()) + 1)
-    out = side.copy()
-    ok = valid & (tot[np.maximum(run, 0)] >= 1.0)
-    out[ok] = med[run[ok]]
-    out = _spread((np.arange(nb) + 0.5) * BIN_M, out, valid)
-    if nb >= 3:
-        from scipy.ndimage import median_filter
-        out = median_filter(out, size=(min(SMOOTH_BANDS, nb | 1), 1), mode="nearest")
-    return out
+    return b, side, valid, run
 
 
-def dominant_colours(verts, parts, axes, colours, seen, head_levels=None):
-    """(V, 3) dominant colour of each vertex's part at its height along the part's axis (see module docstring).
-    ``head_levels``: the mouth's position along the head's axis (metres), for the hair rule (None: not applied)."""
-    s, az = part_coordinates(verts, parts, axes)
-    mirror = mirror_part()
-    fallback = np.median(colours[seen], axis=0) if seen.any() else np.full(3, 0.5)
-    prof = {}
+def _luma(c):
+    return c @ np.array([0.2126, 0.7152, 0.0722])
+
+
+class Matcap:
+    """The photo's light as a function of the surface's direction in the camera frame: the median brightness of
+    the seen garments against their front colour, in ``MATCAP_BINS``² bins of the normal's (x, y), holes filled
+    from the nearest bins. A point facing away is shaded as the same direction turned to face the camera
+    (x mirrored): the back lit as a photo taken from behind under the same light would show it, so the rims meet
+    it without a step and the middle of the back is as bright as the middle of the front."""
+
+    def __init__(self, normals, ratio):
+        from scipy.ndimage import distance_transform_edt, uniform_filter
+
+        n = MATCAP_BINS
+        ij = self._bins(normals)
+        med, cnt = weighted_median(ij, np.asarray(ratio)[:, None], np.ones(len(ij)), n * n)
+        has = (cnt >= MIN_SHADE_SAMPLES).reshape(n, n)
+        grid = np.ones((n, n))
+        if has.any():
+            grid = np.where(has, med[:, 0].reshape(n, n), np.nan)
+            _, (ri, ci) = distance_transform_edt(~has, return_indices=True)
+            grid = uniform_filter(grid[ri, ci], size=3, mode="nearest")
+        self.grid = np.clip(grid, SHADE_MIN, SHADE_MAX)
+
+    @staticmethod
+    def _bins(normals):
+        n = MATCAP_BINS
+        q = np.clip(((np.asarray(normals)[:, :2] + 1.0) * 0.5 * n).astype(np.int64), 0, n - 1)
+        return q[:, 1] * n + q[:, 0]
+
+    def __call__(self, normals):
+        """(N,) brightness factor for camera-frame unit normals (facing away: seen from behind), bilinear between
+        the bins' centres."""
+        from scipy.ndimage import map_coordinates
+
+        m = np.array(normals, dtype=np.float64)
+        away = m[:, 2] < 0
+        m[away, 0] *= -1.0
+        q = (m[:, :2] + 1.0) * 0.5 * MATCAP_BINS - 0.5          # bin coordinates, centres at integers
+        return map_coordinates(self.grid, [q[:, 1], q[:, 0]], order=1, mode="nearest")
+
+
+def dominant_colours(verts, parts, axes, colours, seen, normals, head_levels=None, hair=None):
+    """(V, 3) dominant colour of each vertex's part at its height along the part's axis, shaded by the photo's
+    light (``Matcap``; see the module docstring). ``head_levels``: the mouth's position along the head's axis
+    (metres), and ``hair``: the colour at the top of the head, for the hair rule (not applied without both)."""
+    from scipy.ndimage import median_filter
+
+    s, az, _ = part_coordinates(verts, parts, axes)
+    # the shoulders' level on the torso's axis (the upper arms' axes start at the shoulder joints)
+    arms = [PARTS.index("upperarm.L"), PARTS.index("upperarm.R")]
+    shoulders, _, _ = part_coordinates(axes[arms, 0], np.full(2, TORSO), axes)
+    bands = {}
+    pool_v, pool_p = [], []
     for p in range(len(PARTS)):
         idx = np.nonzero(parts == p)[0]
         if not len(idx):
             continue
         lo = s[idx].min()
         nb = max(1, int(np.ceil((s[idx].max() - lo) / BIN_M)) + 1)
-        vals = _profile(s[idx], az[idx], seen[idx], colours[idx], lo, nb)
-        if vals is None:
+        got = _sides(s[idx], az[idx], seen[idx], colours[idx], lo, nb, shoulders.mean() if p == TORSO else None)
+        if got is None:
             continue
-        if p == HEAD and head_levels is not None:
-            top = idx[seen[idx] & (s[idx] > s[idx].max() - HAIR_TOP_M)]
-            if len(top):
-                centres = lo + (np.arange(nb) + 0.5) * BIN_M
-                vals[centres >= head_levels] = np.median(colours[top], axis=0)
-        prof[p] = (lo + (np.arange(nb) + 0.5) * BIN_M, vals)
-    out = np.empty((len(verts), 3))
+        b, side, valid, run = got
+        # the garment as the front shows it: seen colours of any azimuth that match their band's side colour
+        pick = seen[idx] & valid[b]
+        pick[pick] = same_garment(colours[idx][pick], side[b[pick]])
+        bands[p] = (idx, lo, nb, b, side, valid, run, pick)
+        pool_v.append(idx[pick])
+        pool_p.append(np.full(int(pick.sum()), p))
+    pool_v = np.concatenate(pool_v) if pool_v else np.zeros(0, np.int64)
+    pool_p = np.concatenate(pool_p) if pool_p else np.zeros(0, np.int64)
+    near_parts = compatible()
+    prof, lit, ratios = {}, [], []
+    for p, (idx, lo, nb, b, side, valid, run, pick) in bands.items():
+        # each run takes the median of its own picked colours, towards the middle of the front; a run with too few
+        # looks in the parts it joins for colours of its garment (the hips' trousers on the thighs)
+        front = FRONT_FLOOR + np.clip(np.cos(np.radians(az[idx][pick])), 0.0, 1.0)
+        nr = int(run.max()) + 1
+        med, tot = weighted_median(run[b[pick]], colours[idx][pick], front, nr)
+        out = side.copy()
+        for r in range(nr):
+            ks = np.nonzero(run == r)[0]
+            if tot[r] >= MIN_FRONT_WEIGHT:
+                out[ks] = med[r]
+                continue
+            m = near_parts[p][pool_p] & (pool_p != p)
+            m[m] = same_garment(colours[pool_v[m]], np.broadcast_to(np.median(side[ks], axis=0), (int(m.sum()), 3)))
+            w = FRONT_FLOOR + np.clip(np.cos(np.radians(az[pool_v[m]])), 0.0, 1.0)
+            if w.sum() + tot[r] >= MIN_FRONT_WEIGHT:
+                allc = np.concatenate([colours[idx][pick][run[b[pick]] == r], colours[pool_v[m]]])
+                allw = np.concatenate([front[run[b[pick]] == r], w])
+                out[ks] = weighted_median(np.zeros(len(allw), np.int64), allc, allw, 1)[0][0]
+            elif tot[r] > 0:
+                out[ks] = med[r]
+        centres = lo + (np.arange(nb) + 0.5) * BIN_M
+        out = _spread(centres, out, valid)
+        if nb >= 3:
+            out = median_filter(out, size=(min(SMOOTH_BANDS, nb | 1), 1), mode="nearest")
+        # the garment's brightness against its front colour, for the light's shading (``Matcap``)
+        lit.append(idx[pick])
+        ratios.append(_luma(colours[idx][pick]) / np.maximum(_luma(out[b[pick]]), 1e-4))
+        if p == HEAD and head_levels is not None and hair is not None:
+            out[centres >= head_levels] = hair
+        prof[p] = (centres, out)
+    mirror = mirror_part()
+    fallback = np.median(colours[seen], axis=0) if seen.any() else np.full(3, 0.5)
+    dom = np.empty((len(verts), 3))
     for p in range(len(PARTS)):
         idx = np.nonzero(parts == p)[0]
         if not len(idx):
             continue
         src = prof.get(p) or prof.get(int(mirror[p]))
         if src is None:
-            out[idx] = fallback
+            dom[idx] = fallback
             continue
         centres, vals = src
-        out[idx] = np.stack([np.interp(s[idx], centres, vals[:, c]) for c in range(3)], 1)
-    return out
+        dom[idx] = np.stack([np.interp(s[idx], centres, vals[:, c]) for c in range(3)], 1)
+    if lit:
+        dom *= Matcap(normals[np.concatenate(lit)], np.concatenate(ratios))(normals)[:, None]
+    return dom
 
 
 def part_laplacian(verts, faces, parts):
@@ -188,14 +278,14 @@ def fade_residual(L, known, residual, decay=DECAY_M):
     return out
 
 
-def fill_colours(verts, faces, parts, axes, colours, conf, head_levels=None):
+def fill_colours(verts, faces, parts, axes, colours, conf, normals, head_levels=None, hair=None):
     """(V, 3) fill colours and (V, 3) dominant colours: the fill is the seen colour where seen, elsewhere the part's
     dominant colour plus the faded residual of the seen colours around. ``colours`` are the photo's colours at the
     vertices (valid where ``conf`` > 0)."""
     verts = np.asarray(verts, dtype=np.float64)
     parts = np.asarray(parts, dtype=np.int64)
     seen = conf >= SEEN_CONF
-    dom = dominant_colours(verts, parts, axes, colours, seen, head_levels)
+    dom = dominant_colours(verts, parts, axes, colours, seen, normals, head_levels, hair)
     L = part_laplacian(verts, faces, parts)
     res = fade_residual(L, seen, colours[seen] - dom[seen])
     fill = np.clip(dom + res, 0.0, 1.0)

@@ -72,9 +72,11 @@ for _s in (".L", ".R"):
                   "foot" + _s: ("foot" + _s, "toe3-1" + _s)})
 
 
-def part_axes(joint_names, joints):
+def part_axes(joint_names, joints, head_up=None):
     """(P, 2, 3) start and end point of each part's axis from the posed joints (J, 3) of the named skeleton; a part
-    whose joints the skeleton lacks gets the torso's axis."""
+    whose joints the skeleton lacks gets the torso's axis. ``head_up``: the head's own up direction in the pose
+    (the head bone's world rotation applied to the rest pose's up); the head's axis then runs from the neck along
+    it (the neck-to-head bone leans forward, towards the face)."""
     names = list(joint_names)
     joints = np.asarray(joints, dtype=np.float64)
     out = np.zeros((len(PARTS), 2, 3))
@@ -84,13 +86,17 @@ def part_axes(joint_names, joints):
             out[i] = joints[names.index(a)], joints[names.index(b)]
         else:
             out[i] = out[TORSO] if i > TORSO else (joints.min(0), joints.max(0))
+    if head_up is not None and "neck01" in names:
+        u = np.asarray(head_up, dtype=np.float64)
+        out[HEAD] = joints[names.index("neck01")], joints[names.index("neck01")] + 0.2 * u / np.linalg.norm(u)
     return out
 
 
 def part_coordinates(points, parts, axes, eye=(0.0, 0.0, 0.0)):
     """Cylindrical coordinates of each point about its part's axis: the distance (metres) of its projection along
-    the axis from the axis start, and its azimuth (degrees, 0–180) from the direction towards the camera at ``eye``
-    (0: the middle of the part's front as the camera sees it, 90: its sides, 180: the middle of its back)."""
+    the axis from the axis start, its azimuth (degrees, 0–180) from the direction towards the camera at ``eye``
+    (0: the middle of the part's front as the camera sees it, 90: its sides, 180: the middle of its back), and its
+    distance from the axis (metres)."""
     p = np.asarray(points, dtype=np.float64)
     a, b = axes[parts, 0], axes[parts, 1]
     d = b - a
@@ -103,4 +109,4 @@ def part_coordinates(points, parts, axes, eye=(0.0, 0.0, 0.0)):
     cam -= np.einsum("nc,nc->n", cam, d)[:, None] * d
     cosang = np.einsum("nc,nc->n", out, cam) / np.maximum(np.linalg.norm(out, axis=1) * np.linalg.norm(cam, axis=1),
                                                           1e-12)
-    return s, np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0)))
+    return s, np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))), np.linalg.norm(out, axis=1)
