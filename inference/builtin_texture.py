@@ -23,12 +23,12 @@ fit. The result, a :class:`SurfaceTexture`, has
   apart — so a hidden texel is always filled from its own part, never from a limb that touched it in the photo.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .camera import project
-from . import texture_face, texture_fill, texture_parts
+from . import face_mesh, texture_face, texture_fill, texture_parts
 from .texture_light import LightDamping
 from .texture_visibility import Visibility, nearest
 from ..rigging.mesh import vertex_normals
@@ -55,16 +55,22 @@ class SurfaceTexture:
     _light: object = None
     _tree: object = None
 
-    def photo_colours(self, uv):
-        """The photo's colours for surface points projecting to ``uv`` (N, 2): the face map applied on the head,
-        highlights and shadows damped."""
+    def photo_colours(self, points, uv):
+        """The photo's colours for surface points ``points`` (N, 3, camera frame) projecting to ``uv`` (N, 2): the
+        face map applied on the head, highlights and shadows damped."""
         on_head = self._vis.owner_at(uv) == texture_parts.HEAD
-        src = self._warp(uv, on_head)
+        src = self._warp(points, uv, on_head)
         moved = np.any(src != uv, axis=1)
         if moved.any():   # a warped sample must still land on the person
             inside, _ = nearest(self._vis.mask, src[moved])
             src[np.nonzero(moved)[0][~inside]] = uv[moved][~inside]
-        return self._light.damp(sample_pixels(self._photo, src), src)
+        return self._light.damp(sample_pixels(self._photo, src), src, on_head)
+
+    def with_image(self, image):
+        """The same visibility and face map over another image of the photo's size (a matte, a coordinate image):
+        its samplers sample ``image`` (H×W×C floats) as they would the photo, with no light damping."""
+        return replace(self, _photo=np.asarray(image, dtype=np.float64), _light=LightDamping(None, None, 0.0),
+                       _tree=None)
 
     def photo_sampler(self, positions, normals, face_index=None):
         """(N, 4): sRGB photo colour and its confidence for surface points in the photo-pose camera frame (see the
@@ -74,7 +80,7 @@ class SurfaceTexture:
         out = np.zeros((len(positions), 4))
         sel = conf > 0
         if sel.any():
-            out[sel, :3] = self.photo_colours(uv[sel])
+            out[sel, :3] = self.photo_colours(positions[sel], uv[sel])
         out[:, 3] = conf
         return out
 
@@ -133,12 +139,12 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
     seen = conf > 0
     colours = np.zeros((n, 3))
     if seen.any():
-        colours[seen] = tex.photo_colours(uv[seen])
+        colours[seen] = tex.photo_colours(verts[seen], uv[seen])
     if progress is not None:
         progress(0.5, "Filling the back and hidden parts")
     head_levels = None
     if face is not None:   # the mouth's level on the head's axis, for the hair at the back of the head
-        mouth = np.isin(face.landmark_ids, (9, 10))
+        mouth = np.asarray(face.mouth, dtype=bool)
         if mouth.any():
             s, _, _ = texture_parts.part_coordinates(face.head_points[mouth], np.full(int(mouth.sum()),
                                                                                    texture_parts.HEAD), axes)
@@ -150,8 +156,7 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
     tex.seen = seen
     tex.fill = fill
     tex.numbers = {"seen_fraction": float(seen.mean()),
-                   "occlusion_band_fraction": float(vis.band[vis.band_cover].mean()) if vis.band_cover.any()
-                   else 0.0,
+                   "occlusion_band_fraction": vis.band_fraction(),
                    "face_aligned": bool(warp.active), **warp.numbers}
     if progress is not None:
         progress(1.0, "Texturing from the photo")
@@ -194,14 +199,15 @@ def surface_parts(model, verts, body_verts):
 
 def texture_fitted_surface(verts, faces, photo_rgb, person, fit, model, progress=None):
     """``texture_surface`` for the built-in path's clothed surface (photo pose, camera frame) from its fit: parts by
-    the body's bones, axes from the posed joints, the bare body for occlusion edges, BlazePose's face landmarks on
-    the head's facial points."""
+    the body's bones, axes from the posed joints, the bare body for occlusion edges, the face mesh's points (else
+    BlazePose's face landmarks) on the head's facial features."""
     parts = surface_parts(model, verts, fit.verts)
     body_parts = texture_parts.vertex_parts(model.weights, model.joint_names)
     same = len(verts) == len(body_parts)
-    pts, ids = texture_face.face_points(verts if same else fit.verts)
-    face = texture_face.FaceLandmarks(photo_px=person.landmarks2d, visibility=person.visibility, head_points=pts,
-                                      landmark_ids=ids)
+    head = verts if same else fit.verts
+    mesh = face_mesh.detect_face_mesh(photo_rgb, person.landmarks2d, person.visibility)
+    face = texture_face.from_face_mesh(mesh, head) if mesh is not None else \
+        texture_face.from_blazepose(person.landmarks2d, person.visibility, head)
     from ..rigging.unpose import world_rotations
 
     names = list(model.joint_names)

@@ -1,16 +1,18 @@
 """The photo's light taken out of the colours before they are baked: specular highlights and hard shadows damped, so
 a character that Blender lights again is not lit twice (white patches on dark trousers, a black shadow under an arm).
 
-Reference: the local median luminance of the person, over a disc of ``REF_FRAC`` of the person's height, computed on
-a small copy of the person's box (at most ``REF_SIDE`` pixels) with the background replaced by the nearest person
-pixel, so the outline does not drag it down. A colour's ratio to that reference says how much brighter or darker than
-its surroundings it is:
+Reference: the local median colour of the person (per linear channel), over a square of ``REF_FRAC`` of the person's
+height, computed on a small copy of the person's box (at most ``REF_SIDE`` pixels) with the background replaced by
+the nearest person pixel, so the outline does not drag it down. A colour's luminance ratio to that reference says how
+much brighter or darker than its surroundings it is:
 - above ``HI`` it is taken for a highlight: light reflected off the surface is white (the dichromatic model), so the
   excess is *subtracted* in equal parts from the three linear channels (as far as the darkest allows; the rest
   scaled), bringing back the diffuse colour's saturation; what is kept of the excess is ``HI_KEEP`` (a print stays
   brighter than its surroundings, just less than a glare does);
-- below ``LO`` it is taken for a hard shadow: shading multiplies the albedo, so the colour is *scaled* up, keeping
-  ``LO_KEEP`` of the deficit, and by at most ``MAX_GAIN``.
+- below ``LO``, with the surroundings' own hue (log channel ratios within ``SHADOW_HUE_TOL``: a black belt on a
+  blue shirt, lips or eyes have their own), it is taken for a hard shadow: shading multiplies the albedo, so the
+  colour is *scaled* up, keeping ``LO_KEEP`` of the deficit, and by at most ``MAX_GAIN``. Never on the head, whose
+  dark features (eyes, brows, nostrils) share the skin's hue.
 Everything in between (the garment's own pattern, soft shading) is untouched. Corrections are a pointwise function
 of the sampled colour and the reference at its pixel, applied to the colours as they are sampled (no full-size copy
 of a large photo is made).
@@ -23,9 +25,10 @@ from ..texturing.colour import linear_to_srgb, srgb_to_linear
 
 REF_SIDE = 384
 REF_FRAC = 0.05
-HI, HI_KEEP = 1.6, 0.35
+HI, HI_KEEP = 1.8, 0.35
 LO, LO_KEEP = 0.45, 0.6
 MAX_GAIN = 1.8
+SHADOW_HUE_TOL = 0.35
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
@@ -37,15 +40,14 @@ class LightDamping:
 
         from .person import box_downscale
 
-        self.active = bool(mask.any())
+        self.active = photo is not None and bool(mask.any())
         if not self.active:
             return
         rows = np.nonzero(mask.any(axis=1))[0]
         cols = np.nonzero(mask.any(axis=0))[0]
         y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
         f = max(1, int(np.ceil(max(y1 - y0, x1 - x0) / REF_SIDE)))
-        small = srgb_to_linear(box_downscale(np.asarray(photo[y0:y1, x0:x1, :3]), f)) @ _LUMA
-        small = np.log(np.maximum(small, 1e-4)).astype(np.float32)
+        small = np.log(np.maximum(srgb_to_linear(box_downscale(np.asarray(photo[y0:y1, x0:x1, :3]), f)), 1e-4))
         m = box_downscale(mask[y0:y1, x0:x1].astype(np.float32), f) > 0.5
         if not m.any():
             self.active = False
@@ -54,17 +56,19 @@ class LightDamping:
             _, (ri, ci) = distance_transform_edt(~m, return_indices=True)
             small = small[ri, ci]
         size = max(3, int(round(REF_FRAC * height_px / f)) | 1)
-        self.ref = median_filter(small, size=size, mode="nearest")
+        self.ref = np.stack([median_filter(small[..., c], size=size, mode="nearest") for c in range(3)], -1)
         self.origin = np.array([x0, y0], dtype=np.float64)
         self.f = f
 
-    def damp(self, colours, uv):
-        """``colours`` (N, 3 sRGB, sampled at photo pixels ``uv`` N×2) with highlights and hard shadows damped."""
+    def damp(self, colours, uv, on_head=None):
+        """``colours`` (N, 3 sRGB, sampled at photo pixels ``uv`` N×2) with highlights and hard shadows damped;
+        ``on_head`` (N,) bool: points of the head, whose dark features (eyes, brows, lips) are never shadows."""
         if not self.active or not len(colours):
             return colours
         lin = srgb_to_linear(colours)
         Y = np.maximum(lin @ _LUMA, 1e-6)
-        ref = np.exp(sample_pixels(self.ref[..., None], (np.asarray(uv) - self.origin) / self.f)[:, 0])
+        ref_lin = np.exp(sample_pixels(self.ref, (np.asarray(uv) - self.origin) / self.f))
+        ref = np.maximum(ref_lin @ _LUMA, 1e-6)
         r = Y / ref
         out = lin.copy()
         hi = r > HI
@@ -75,7 +79,12 @@ class LightDamping:
             rest = np.maximum(lin[hi] - grey[:, None], 0.0)
             Yr = np.maximum(rest @ _LUMA, 1e-6)
             out[hi] = rest * np.minimum(1.0, target / Yr)[:, None]
-        lo = r < LO
+        # a shadow darkens the surroundings' own colour: same hue, much less light (a dark feature has its own hue)
+        d = np.log(lin + 0.004) - np.log(ref_lin + 0.004)
+        hue = np.abs(d - d.mean(axis=1, keepdims=True)).max(axis=1)
+        lo = (r < LO) & (hue < SHADOW_HUE_TOL)
+        if on_head is not None:
+            lo &= ~np.asarray(on_head, dtype=bool)
         if lo.any():
             target = ref[lo] * (LO - (LO - r[lo]) * LO_KEEP)
             out[lo] = lin[lo] * np.minimum(target / Y[lo], MAX_GAIN)[:, None]

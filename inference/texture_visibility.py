@@ -7,11 +7,14 @@ A surface point (camera frame, with its unit normal) is *seen*, with a confidenc
 - it is the front-most surface at its pixel: its depth is at most the z-buffer's there plus ``DEPTH_TOL`` (and the
   z-buffer's own slope over one pixel, capped at ``SLOPE_CAP``, so grazing surfaces are not lost to quantisation),
 - it does not lie within ``BAND_FRAC`` of the person's height of a pixel owned by a part that is not adjacent on the
-  body (``texture_parts.ADJACENT``) and is in front of it or close behind (``BEHIND``): the photo's hand on a chest
-  or a forearm across a belly never sits exactly where the fitted character has it, so the chest's texels around
-  the character's hand might be the photo's hand; they are left to the fill instead. The owner map is taken from
-  the textured surface and, when given, from the bare fitted body too (a surface shaped out to the silhouette may
-  swallow a hand resting on the belly, which the body still has in front),
+  body to the part owning its own pixel (``texture_parts.ADJACENT``) and is in front of it or close behind
+  (``BEHIND``): the photo's hand on a chest or a forearm across a belly never sits exactly where the fitted character
+  has it, so the chest's texels around the character's hand might be the photo's hand; they are left to the fill
+  instead. Nor within ``OCCLUDER_FRAC`` of such a part where the photo there has that part's colour (nearer to its
+  median than to any other part's): the photo's hand beyond the band. The bands are bitmasks of the parts
+  (computed on a coarser raster), tested against the part owning the point's pixel on the fine one. The owner map
+  is taken from the textured surface and, when given, from the bare fitted body too (a surface shaped out to the
+  silhouette may swallow a hand resting on the belly, which the body still has in front),
 - it projects inside the person mask eroded by ``ERODE_FRAC`` of the person's height, and, within ``BG_BAND_FRAC``
   of the outline, its colour is not that of the nearest background pixel (``BG_TOL``).
 """
@@ -60,12 +63,10 @@ def owner_raster(verts, faces, parts, camera, H, W, scale):
 
 
 def _near_parts(zbuf, owner, radius_px):
-    """For every part h present: (box, incompatible-owner pixels, pixels within ``radius_px`` of h's pixels that
-    are at most ``BEHIND`` in front of h's nearest depth there), each part filtered over its own box grown by the
-    radius only."""
+    """For every part h present: its index, a box, and the box's pixels within ``radius_px`` of h's pixels where h is
+    in front or at most ``BEHIND`` behind (each part filtered over its own box grown by the radius only)."""
     from scipy.ndimage import minimum_filter
 
-    ok = texture_parts.compatible()
     r = int(np.ceil(radius_px))
     H, W = owner.shape
     for h in np.unique(owner):
@@ -76,41 +77,44 @@ def _near_parts(zbuf, owner, radius_px):
         y0, y1 = max(rows[0] - r, 0), min(rows[-1] + r + 1, H)
         x0, x1 = max(cols[0] - r, 0), min(cols[-1] + r + 1, W)
         o, z = owner[y0:y1, x0:x1], zbuf[y0:y1, x0:x1]
-        cand = (o >= 0) & ~ok[h][np.maximum(o, 0)]
-        if not cand.any():
-            continue
         d = np.where(o == h, z, np.inf).astype(np.float32)
-        near = minimum_filter(d, size=2 * r + 1, mode="constant", cval=np.inf) < z + BEHIND
-        yield h, (slice(y0, y1), slice(x0, x1)), cand, near
+        near = minimum_filter(d, size=2 * r + 1, mode="constant", cval=np.inf) < np.where(o >= 0, z, np.inf) + BEHIND
+        yield int(h), (slice(y0, y1), slice(x0, x1)), near
 
 
 def occlusion_band(zbuf, owner, radius_px):
-    """H×W bool: pixels within ``radius_px`` of a pixel of a non-adjacent part that is in front of them or at most
-    ``BEHIND`` behind."""
-    band = np.zeros(owner.shape, bool)
-    for _, box, cand, near in _near_parts(zbuf, owner, radius_px):
-        band[box] |= cand & near
-    return band
+    """H×W bitmask (bit h = part h): the parts within ``radius_px`` of each pixel that are in front of it or at most
+    ``BEHIND`` behind. A surface point at that pixel is in an occlusion band when one of them is not adjacent to its
+    own part (``incompatible_bits``)."""
+    bits = np.zeros(owner.shape, np.int32)
+    for h, box, near in _near_parts(zbuf, owner, radius_px):
+        bits[box] |= near.astype(np.int32) << h
+    return bits
 
 
 def occluder_coloured(photo, zbuf, owner, radius_px, part_colours):
-    """H×W bool: pixels within ``radius_px`` of a non-adjacent part h in front (as ``occlusion_band``) whose photo
-    colour is within ``OCCLUDER_TOL`` of h's median colour and nearer to it than to their own part's: the photo's
-    hand a little beyond the character's hand."""
-    hit = np.zeros(owner.shape, bool)
-    for h, box, cand, near in _near_parts(zbuf, owner, radius_px):
+    """H×W bitmask like ``occlusion_band``: part h where the pixel is within ``radius_px`` of h, within
+    ``OCCLUDER_TOL`` of h's median colour, and nearer to it than to any other part's: the photo's hand a little
+    beyond the character's hand."""
+    bits = np.zeros(owner.shape, np.int32)
+    keys = list(part_colours)
+    if len(keys) < 2:
+        return bits
+    refs = np.stack([part_colours[k] for k in keys])
+    for h, box, near in _near_parts(zbuf, owner, radius_px):
         if h not in part_colours:
             continue
-        col = photo[box]
-        d_h = np.linalg.norm(col - part_colours[h], axis=-1)
-        o = owner[box]
-        own = np.full(o.shape, np.inf)
-        for p, c in part_colours.items():
-            sel = o == p
-            if sel.any():
-                own[sel] = np.linalg.norm(col[sel] - c, axis=-1)
-        hit[box] |= cand & near & (d_h < OCCLUDER_TOL) & (d_h < own)
-    return hit
+        d = np.linalg.norm(photo[box][..., None, :] - refs, axis=-1)
+        mine = d[..., keys.index(h)]
+        others = np.delete(d, keys.index(h), axis=-1).min(axis=-1)
+        bits[box] |= (near & (mine < OCCLUDER_TOL) & (mine < others)).astype(np.int32) << h
+    return bits
+
+
+def incompatible_bits():
+    """(P,) for each part the bitmask of the parts that are not adjacent to it on the body."""
+    ok = texture_parts.compatible()
+    return np.array([sum(1 << h for h in range(len(ok)) if not ok[p, h]) for p in range(len(ok))], np.int32)
 
 
 def part_colours(photo, owner, min_pixels=30):
@@ -157,8 +161,7 @@ class Visibility:
         rasters = [owner_raster(verts, faces, parts, camera, Hb, Wb, sb)]
         if body is not None:
             rasters.append(owner_raster(body[0], body[1], body[2], camera, Hb, Wb, sb))
-        self.band = np.zeros((Hb, Wb), bool)
-        self.band_cover = rasters[0][1] >= 0
+        self.band = np.zeros((Hb, Wb), np.int32)
         for zb, ob in rasters:
             self.band |= occlusion_band(zb, ob, BAND_FRAC * hpx * sb)
         if photo is not None:
@@ -166,6 +169,7 @@ class Visibility:
             colours = part_colours(small, rasters[0][1])
             for zb, ob in rasters:
                 self.band |= occluder_coloured(small, zb, ob, OCCLUDER_FRAC * hpx * sb, colours)
+        self.incompatible = incompatible_bits()
         k = max(2, int(round(ERODE_FRAC * hpx)))
         self.mask = binary_erosion(mask, iterations=k) if mask.any() else mask
         if not self.mask.any():
@@ -180,6 +184,16 @@ class Visibility:
             self.bg_colour = photo[ri, ci].astype(np.float32)
         else:
             self.edge_dist = None
+
+    def band_fraction(self):
+        """Share of the character's pixels in some occlusion band (for the numbers)."""
+        cover = self.owner >= 0
+        if not cover.any():
+            return 0.0
+        r, c = np.nonzero(cover)
+        bits = self.band[np.minimum((r * self.sb / self.s).astype(np.int64), self.band.shape[0] - 1),
+                         np.minimum((c * self.sb / self.s).astype(np.int64), self.band.shape[1] - 1)]
+        return float(np.mean((bits & self.incompatible[self.owner[r, c]]) != 0))
 
     def owner_at(self, uv):
         """Part owning the photo pixels ``uv`` (N, 2) in the z-buffer (-1: none)."""
@@ -196,7 +210,9 @@ class Visibility:
         xy = uv[cand] * self.s
         zb, inside = nearest(self.zbuf, xy)
         tol, _ = nearest(self.tol, xy)
-        band, _ = nearest(self.band, uv[cand] * self.sb)
+        bits, _ = nearest(self.band, uv[cand] * self.sb)
+        own, _ = nearest(self.owner, xy)
+        band = (bits & self.incompatible[np.maximum(own, 0)]) != 0
         in_mask, inside2 = nearest(self.mask, uv[cand])
         ok = inside & inside2 & in_mask & ~band & (z[cand] <= zb + tol)
         conf[cand[~ok]] = 0.0

@@ -1,11 +1,11 @@
-"""Build the shipped BlazePose model (assets/blazepose/) from the pinned mediapipe wheel.
+"""Build the shipped BlazePose and face mesh models (assets/blazepose/) from the pinned mediapipe wheel.
 
     tools/build_blazepose.sh            # creates .venv-blazepose, then runs this script in it
     tools/build_blazepose.sh --check    # rebuild into build/ and compare with the committed files
 
 Steps: get ``mediapipe==0.10.14`` (cp311 manylinux x86_64 wheel) into the wheel cache, check its sha256
-against the value pinned below, extract ``pose_landmark_full.tflite``, check that file's sha256 too,
-convert it with tf2onnx (opset 17, which onnxruntime 1.18 runs) and write the ONNX file plus
+against the value pinned below, extract ``pose_landmark_full.tflite`` and ``face_landmark.tflite``, check
+their sha256 too, convert each with tf2onnx (opset 17, which onnxruntime 1.18 runs) and write the ONNX file plus
 ``PROVENANCE.json`` in the format ``asset_files.py`` reads.
 
 The built ONNX file is committed (about 13 MB), so a fresh install, CI and the tests need no tensorflow.
@@ -13,9 +13,10 @@ tf2onnx 1.16.1's raw output is NOT byte-stable: its constant/tensor names come f
 order changes between runs (same nodes and weights). ``canonicalize`` renames them by graph position,
 after which two runs give the same sha256; ``--check`` proves it against the committed file.
 
-Only pose_landmark_full is converted: tf2onnx 1.16.1 crashes (segfault) on pose_detection.tflite, and
-selfie_segmentation.tflite needs the custom Convolution2DTransposeBias op. The person stage finds the
-person with the landmark model itself (see inference/person.py).
+pose_landmark_full and face_landmark (the 468-point face mesh, for the texture's face alignment) are
+converted: tf2onnx 1.16.1 crashes (segfault) on pose_detection.tflite, and selfie_segmentation.tflite needs
+the custom Convolution2DTransposeBias op. The person stage finds the person with the landmark model itself
+(see inference/person.py); the face crop comes from BlazePose's face landmarks (inference/face_mesh.py).
 
 Runs only inside .venv-blazepose (tensorflow-cpu + tf2onnx, requirements/tools-blazepose.txt); never
 imported by the extension.
@@ -50,6 +51,13 @@ MODELS = [
         "Identity (39x5 landmarks in input pixels, visibility/presence logits), Identity_1 (pose flag, "
         "probability), Identity_2 (256x256 segmentation logits), Identity_3 (64x64x39 heatmaps), "
         "Identity_4 (39x3 world landmarks, metres)",
+    },
+    {
+        "source_file": "mediapipe/modules/face_landmark/face_landmark.tflite",
+        "source_sha256": "1055cb9d4a9ca8b8c688902a3a5194311138ba256bcc94e336d8373a5f30c814",
+        "file": "face_landmark.onnx",
+        "description": "MediaPipe face mesh landmark model: input 1x192x192x3 RGB [0,1] (a face crop); outputs "
+        "conv2d_21 (468x3 landmarks: x, y in input pixels, z relative depth), conv2d_31 (face presence logit)",
     },
 ]
 

@@ -22,6 +22,8 @@ from character_from_photo.inference.photo import load_photo
 
 CASE_SCRIPT = "render_texture_cases.py"
 N_POINTS = 120_000
+INTERIOR_M = 0.02   # colour errors are measured this far inside a garment's edge on the true body
+CORNER_NEAR_M = 0.008  # a facial corner is judged by the seen vertices this close to it (1.5× if fewer than 5)
 
 
 def load_cases():
@@ -118,8 +120,14 @@ def evaluate(it, rec, model):
     _, j = cKDTree(T).query(P, k=8)
     agree = np.einsum("nc,nkc->nk", N, TN[j]) > 0.3
     tv = j[np.arange(N_POINTS), np.where(agree.any(1), np.argmax(agree, axis=1), 0)]
-    return dict(character=ch, rec=rec, points=P, normals=N, colour=colour, label=it["labels"][tv],
-                truth=appearance[tv], front=seen_f[tv], back=~seen_f[tv] & seen_b[tv], vertex=tv, item=it)
+    # distance of every true vertex from the nearest vertex of another label (a garment's edge)
+    lab = it["labels"]
+    edge = np.full(len(T), np.inf)
+    for k in np.unique(lab):
+        edge[lab == k] = cKDTree(T[lab != k]).query(T[lab == k])[0]
+    return dict(character=ch, rec=rec, points=P, normals=N, colour=colour, label=lab[tv], truth=appearance[tv],
+                front=seen_f[tv], back=~seen_f[tv] & seen_b[tv], vertex=tv, interior=edge[tv] > INTERIOR_M,
+                item=it, photo=photo, truth_rest=T, appearance=appearance, truth_seen=seen_f)
 
 
 @pytest.fixture(scope="module")
@@ -138,38 +146,38 @@ def _err(a, b):
     return float(np.mean(np.linalg.norm(a - b, axis=1)))
 
 
-def _colour_of(r, label, where="front"):
-    """The photo's median appearance of a true label (front render where seen, else the back render)."""
-    sel = (r["label"] == label) & ~np.isnan(r["truth"][:, 0])
-    sel &= r["front"] if where == "front" else r["back"]
-    return np.median(r["truth"][sel], axis=0)
+def _colour_of(label):
+    """A true label's colour as the flat-lit photo shows it: the renderer's colour attribute is linear, shown through
+    Blender's Standard view transform (the sRGB encoding)."""
+    from render_texture_cases import COLOURS
 
-
-TORSO_LABELS = ("shirt", "print", "jacket", "undershirt")
+    c = np.asarray(COLOURS[label], dtype=np.float64)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
 
 
 def test_back_colour_error_within_1_5x_the_front(results):
-    """Per garment (the torso's shirt or jacket, the trousers) and for the back of the head: the mean colour error
-    of the back points against the render from behind stays within 1.5× that of the front points against the
-    photo. The open jacket's front middle is the white shirt; its true back is the jacket."""
+    """Per garment (the torso's shirt or jacket, the trousers, the long hair): the mean colour error of the back
+    points against the render from behind stays within 1.5× that of the front points against the photo, over the
+    points at least ``INTERIOR_M`` inside the garment's edges (where the garment is, not where its edge is). The open
+    jacket's front middle is the white shirt, its true back the jacket; the long hair covers the back of the head."""
     for name, r in results.items():
         groups = {"torso garment": ("shirt", "jacket"), "trousers": ("bottom",)}
         if name == "hands_print_hair":
             groups["hair"] = ("hair",)
         for what, labels in groups.items():
-            sel = np.isin(r["label"], labels) & ~np.isnan(r["truth"][:, 0])
+            sel = np.isin(r["label"], labels) & ~np.isnan(r["truth"][:, 0]) & r["interior"]
             fr, bk = sel & r["front"], sel & r["back"]
             assert fr.sum() > 300 and bk.sum() > 300, f"{name} {what}: {fr.sum()} front, {bk.sum()} back points"
             ef, eb = _err(r["colour"][fr], r["truth"][fr]), _err(r["colour"][bk], r["truth"][bk])
-            print(f"{name} {what}: colour error front {ef:.3f}, back {eb:.3f} (ratio {eb / ef:.2f})")
-            assert eb <= 1.5 * ef, f"{name} {what}: back error {eb:.3f} > 1.5 × front {ef:.3f}"
+            print(f"{name} {what}: colour error front {ef:.4f}, back {eb:.4f} (ratio {eb / ef:.2f})")
+            assert eb <= 1.5 * ef, f"{name} {what}: back error {eb:.4f} > 1.5 × front {ef:.4f}"
 
 
 def _classify(r, colours):
-    """Index into ``labels`` of the true label whose photo colour (median of its front appearance) is nearest to each
-    colour, and those labels."""
-    labels = [k for k in np.unique(r["label"]) if ((r["label"] == k) & r["front"]).sum() > 50]
-    refs = np.stack([_colour_of(r, k) for k in labels])
+    """Index into ``labels`` of the case's label whose colour (``_colour_of``) is nearest to each colour, and those
+    labels."""
+    labels = [k for k in np.unique(r["label"])]
+    refs = np.stack([_colour_of(k) for k in labels])
     return np.argmin(np.linalg.norm(colours[:, None] - refs[None], axis=2), axis=1), labels
 
 
@@ -202,3 +210,103 @@ def test_no_torso_point_has_the_hand_colour(results):
           f"{100 * gloves:.1f}%")
     assert gloves > 0.7
     assert is_glove[torso].sum() == 0, f"{is_glove[torso].sum()} torso points have the hand colour"
+
+
+def test_long_hair_covers_the_back_of_the_head(results):
+    """The long hair the photo shows framing the face and at the sides of the neck covers the back of the head and
+    neck: nearly all of it is nearer in colour to the hair than to the skin or anything else."""
+    r = results["hands_print_hair"]
+    k, labels = _classify(r, r["colour"])
+    back = (r["label"] == "hair") & r["back"] & r["interior"]
+    share = (k[back] == labels.index("hair")).mean()
+    print(f"hair colour on the back of the head: {100 * share:.1f}% of {back.sum()} points")
+    assert share > 0.9
+
+
+def _own_corners(model):
+    """Vertex indices of the head's own eye corners (the ends along x of its eyelid openings) and mouth corners
+    (the ends of its lips' parting line), of its crown and of its chin, from the MakeHuman base mesh's segmentation
+    (not the product's)."""
+    from render_texture_cases import anny_segmentation
+
+    seg = anny_segmentation(model)
+    T = np.asarray(model.template)
+    f = np.asarray(model.faces)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    out = {}
+    for feat, lab in (("eye.L", "eye_cavity.L"), ("eye.R", "eye_cavity.R"), ("mouth", "mouth_cavity")):
+        # the skin's side of the opening (the cavity's own rim faces inwards, away from the camera)
+        ring = np.unique(e[(seg[e[:, 0]] == lab) & (seg[e[:, 1]] == "head"), 1])
+        out[feat] = (ring[np.argmin(T[ring, 0])], ring[np.argmax(T[ring, 0])])
+    head = np.nonzero(seg == "head")[0]
+    crown = head[np.argmax(T[head, 1])]
+    front = head[(np.abs(T[head, 0]) < 0.01) & (T[head, 2] > T[out["mouth"][0], 2] - 0.03)]
+    return out, crown, front[np.argmin(T[front, 1])]
+
+
+def test_eye_and_mouth_corners_land_on_the_head_s_own(results):
+    """The photo's eyes and mouth on the character's head: the head's own eye corners (the ends of its eyelid
+    openings) and mouth corners (the ends of its lips' parting line) take their colour from where the photo shows
+    those corners, within 2 % of the head's height. Measured through the whole texture stage: the character is baked
+    again from an image of the photo's size whose colours encode the pixel's position (over the head's box, so 8-bit
+    texels resolve well under a pixel), read at the UVs of the vertices within ``CORNER_NEAR_M`` of each corner that
+    the photo shows on both bodies (the nearest texel, by scipy; the corner vertex itself sits in a crease facing away)
+    and compared with the same vertices of the true body projected by the true camera (same topology), median per
+    corner; the
+    head's height is the true crown-to-chin extent in pixels."""
+    from scipy.ndimage import map_coordinates
+    from character_from_photo.pipeline import Options
+    from character_from_photo.rigging.mesh import vertex_normals
+    from character_from_photo.texturing.character import texture_character
+
+    o = Options()
+    worst = {}
+    for name, r in results.items():
+        rec, it = r["rec"], r["item"]
+        model = rec.model
+        corners, crown, chin = _own_corners(model)
+        c = it["camera"]
+        nb = it["body_vertex_count"]
+        true_px, _ = opencv_project(c["K"], it["verts"][:nb] @ np.asarray(c["R"]).T + np.asarray(c["t"]))
+        ids = np.array([i for pair in corners.values() for i in pair])
+        height = true_px[chin, 1] - true_px[crown, 1]
+        H, W = it["mask"].shape
+        x0, y0 = true_px[ids].min(axis=0) - 60
+        span = 160.0
+        yy, xx = np.mgrid[0:H, 0:W]
+        coords = np.stack([np.clip((xx + 0.5 - x0) / span, 0, 1), np.clip((yy + 0.5 - y0) / span, 0, 1),
+                           np.zeros((H, W))], -1)
+        coded = rec.texture.with_image(coords)
+        ch = texture_character(character_from_builtin(rec), texture_size=o.texture_size, target_faces=o.target_faces,
+                               sampler=coded.photo_sampler, sampler_verts=rec.texture_sampler_verts)
+        assert ch.n_verts == nb, "the check reads the corners by the body's vertex numbers"
+        F = np.asarray(ch.faces)
+        tex = ch.texture[..., :3].astype(np.float64) / 255.0
+        S = tex.shape[0]
+        # the corner's surroundings the photo shows (a corner itself sits in a crease that faces away)
+        N = vertex_normals(rec.verts, rec.faces)
+        conf = rec.texture.photo_sampler(rec.verts, N)[:, 3]
+        T0 = np.asarray(model.template)
+        vf, vk = np.unique(F.reshape(-1), return_index=True)
+        corner_of = dict(zip(vf, vk))
+        uvs = np.asarray(ch.loop_uvs, np.float64).reshape(-1, 2)
+        for feat, pair in corners.items():
+            for v in pair:
+                for reach in (CORNER_NEAR_M, 1.5 * CORNER_NEAR_M):
+                    near = np.nonzero((np.linalg.norm(T0 - T0[v], axis=1) < reach) & (conf >= 0.99) &
+                                      r["truth_seen"])[0]
+                    if len(near) >= 5:
+                        break
+                assert len(near) >= 3, f"{name} {feat}: the photo shows too little around corner {v}"
+                u = uvs[[corner_of[i] for i in near]]
+                # the nearest texel (its neighbours in a crease may not be baked from the photo); a texel stores
+                # the sampled value as sRGB bytes
+                px = np.stack([map_coordinates(tex[..., ch_], [(1 - u[:, 1]) * S - 0.5, u[:, 0] * S - 0.5], order=0)
+                               for ch_ in (0, 1)], 1)
+                got = np.array([x0, y0]) + span * px
+                d = float(np.median(np.linalg.norm(got - true_px[near], axis=1))) / height
+                print(f"{name} {feat} corner (vertex {v}, {len(near)} around it): {d * 100:.2f}% of the head's "
+                      f"height from where the photo shows it")
+                worst[f"{name} {feat} ({v})"] = d
+    bad = {k: f"{100 * d:.2f}%" for k, d in worst.items() if d > 0.02}
+    assert not bad, f"facial corners off by more than 2 % of the head's height: {bad}"
