@@ -37,6 +37,7 @@ from ..texturing.bake import sample_pixels
 NORMAL_AGREE = 0.3   # the standalone sampler's fill comes from vertices whose normals agree this much
 HAIR_ROWS = 3        # the top of the head in the photo: this many pixels below the outline…
 HAIR_REACH = 0.3     # …found this fraction of the fitted head's height above it at most
+OUTLINE_REACH = 0.4  # the head's outline at a height: at most this × the head's width beyond the fitted head
 
 
 @dataclass
@@ -104,13 +105,15 @@ class SurfaceTexture:
 
 
 def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None, body=None, face=None,
-                    progress=None):
+                    rest=None, rest_axes=None, progress=None):
     """Colour ``verts`` (photo pose, camera frame) from ``photo_rgb`` (H×W×3 float sRGB in [0, 1]).
 
     ``parts`` (V,) part per vertex (``texture_parts.PARTS``; default: all torso); ``axes`` (P, 2, 3) each part's
     axis (``texture_parts.part_axes``; default: the mesh's vertical extent); ``body``: (verts, faces, parts) of the
     bare fitted body in the same frame, for the occlusion edges of limbs the surface may have swallowed;
-    ``face``: a ``texture_face.FaceLandmarks`` for the face alignment (None: no alignment).
+    ``face``: a ``texture_face.FaceLandmarks`` for the face alignment (None: no alignment); ``rest`` (V, 3) and
+    ``rest_axes`` (P, 2, 3): the vertices and part axes in a rest pose (the fill's heights are measured there, where
+    a waistband or a hem is level; None: in the photo pose).
     """
     verts = np.asarray(verts, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
@@ -142,15 +145,22 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
         colours[seen] = tex.photo_colours(verts[seen], uv[seen])
     if progress is not None:
         progress(0.5, "Filling the back and hidden parts")
-    head_levels = None
-    if face is not None:   # the mouth's level on the head's axis, for the hair at the back of the head
+    levels = {}
+    heights = None
+    if rest is not None:   # heights along the parts' axes in the rest pose, where a waistband is level
+        heights, _, _ = texture_parts.part_coordinates(rest, parts, rest_axes)
+        arms = [texture_parts.PART_INDEX["upperarm.L"], texture_parts.PART_INDEX["upperarm.R"]]
+        levels["shoulders"] = float(texture_parts.part_coordinates(rest_axes[arms, 0], np.full(2, texture_parts.TORSO),
+                                                                   rest_axes)[0].mean())
+    if face is not None:   # the mouth's level on the head's axis (the head is rigid: same in both poses)
         mouth = np.asarray(face.mouth, dtype=bool)
         if mouth.any():
             s, _, _ = texture_parts.part_coordinates(face.head_points[mouth], np.full(int(mouth.sum()),
                                                                                    texture_parts.HEAD), axes)
-            head_levels = float(s.mean())
-    fill, _ = texture_fill.fill_colours(verts, faces, parts, axes, colours, conf, normals, head_levels,
-                                        hair=top_of_head_colour(vis, photo, mask))
+            levels["mouth"] = float(s.mean())
+    fill, _ = texture_fill.fill_colours(verts, faces, parts, axes, colours, conf, normals, heights, levels,
+                                        hair=top_of_head_colour(vis, photo, mask),
+                                        head_outline=lambda s: head_outline_colours(vis, photo, mask, axes, s))
     c = conf[:, None]
     tex.vertex_colors = np.clip(c * colours + (1 - c) * fill, 0.0, 1.0)
     tex.seen = seen
@@ -187,6 +197,49 @@ def top_of_head_colour(vis, photo, mask):
     return np.median(photo[rr[ok], cc[ok]], axis=0) if ok.sum() >= 5 else None
 
 
+def head_outline_colours(vis, photo, mask, axes, s):
+    """(B, 3) the photo's colour just inside the head's outline at the heights ``s`` (metres along the head's axis;
+    NaN where the head is not at that height in the photo): on the photo row where the axis point projects, the
+    ``HAIR_ROWS`` person pixels from the second inside the mask's edges on both sides of the fitted head's pixels
+    (within ``OUTLINE_REACH`` × the head's width of them), median."""
+    out = np.full((len(s), 3), np.nan)
+    a, b = axes[texture_parts.HEAD]
+    d = (b - a) / np.linalg.norm(b - a)
+    uv, _ = project(a[None] + np.asarray(s)[:, None] * d[None], vis.camera)
+    head = vis.owner == texture_parts.HEAD
+    H, W = mask.shape
+    cols_any = np.nonzero(head.any(axis=0))[0]
+    if not len(cols_any):
+        return out
+    reach = OUTLINE_REACH * (cols_any[-1] - cols_any[0] + 1) / vis.s
+    for k, (x, y) in enumerate(uv):          # a loop over the head's bands (a dozen), not over pixels
+        r = int(y)
+        rr = min(max(int(y * vis.s), 0), head.shape[0] - 1)
+        c = np.nonzero(head[rr])[0]
+        if not (0 <= r < H) or not len(c):
+            continue
+        lo, hi = c[0] / vis.s, (c[-1] + 1) / vis.s
+        row = mask[r]
+        samples = []
+        for start, step in ((int(lo), -1), (int(hi) - 1, 1)):
+            j = min(max(start, 0), W - 1)
+            # walk outwards while on the person, at most ``reach``: the mask's edge beside the head
+            n = 0
+            while 0 <= j + step < W and row[j + step] and n < reach:
+                j += step
+                n += 1
+            if n >= reach:
+                continue
+            inner = j - step * (2 + np.arange(HAIR_ROWS))
+            inner = inner[(inner >= 0) & (inner < W)]
+            samples.append(photo[r, inner[row[inner]]])
+        if samples:
+            px = np.concatenate(samples)
+            if len(px):
+                out[k] = np.median(px, axis=0)
+    return out
+
+
 def surface_parts(model, verts, body_verts):
     """(V,) part per surface vertex: the model's own (dominant bone) when the surface has the body's topology,
     else that of the nearest body vertex."""
@@ -213,6 +266,15 @@ def texture_fitted_surface(verts, faces, photo_rgb, person, fit, model, progress
     names = list(model.joint_names)
     head_up = world_rotations(fit.rotmats, model.parents)[names.index("head")] @ np.array([0.0, 1.0, 0.0]) \
         if "head" in names else None
+    # the rest pose (the body's own, unposed): the body's rest vertex nearest to each surface vertex
+    rest_body, rest_joints = model.shaped(fit.shape)
+    if same:
+        rest = np.asarray(rest_body)
+    else:
+        from scipy.spatial import cKDTree
+        rest = np.asarray(rest_body)[cKDTree(fit.verts).query(verts)[1]]
     return texture_surface(verts, faces, photo_rgb, person.mask, fit.camera, parts=parts,
                            axes=texture_parts.part_axes(model.joint_names, fit.joints, head_up),
-                           body=(fit.verts, fit.faces, body_parts), face=face, progress=progress)
+                           body=(fit.verts, fit.faces, body_parts), face=face, rest=rest,
+                           rest_axes=texture_parts.part_axes(model.joint_names, rest_joints, (0.0, 1.0, 0.0)),
+                           progress=progress)

@@ -27,19 +27,20 @@ from . import face_mesh
 from .camera import project
 
 # Anny template vertices whose mean is each facial feature (on the MakeHuman base mesh's own segmentation: the
-# nose's front-most vertex, the extreme ends of the eyelid openings and of the lips' parting line;
+# nose's front-most vertex; the skin's vertices at the extreme ends of the eyelid openings and of the lips' parting
+# line, where a photo shows the corners;
 # tests/pure/test_builtin_texture.py re-derives them from the anny package's segmentation map), and the feature's
 # index among BlazePose's 33 landmarks and among the face mesh's 468 points (None: the face mesh has no such point)
 FEATURES = (  # name, Anny vertices, BlazePose landmark, face mesh point
     ("nose", (297,), 0, None),
-    ("left eye, inner corner", (7780,), 1, face_mesh.LEFT_EYE_INNER),
-    ("left eye", (7780, 7766), 2, None),
-    ("left eye, outer corner", (7766,), 3, face_mesh.LEFT_EYE_OUTER),
-    ("right eye, inner corner", (1104,), 4, face_mesh.RIGHT_EYE_INNER),
-    ("right eye", (1104, 1090), 5, None),
-    ("right eye, outer corner", (1090,), 6, face_mesh.RIGHT_EYE_OUTER),
-    ("mouth, left corner", (7271,), 9, face_mesh.MOUTH_LEFT),
-    ("mouth, right corner", (544,), 10, face_mesh.MOUTH_RIGHT),
+    ("left eye, inner corner", (7753,), 1, face_mesh.LEFT_EYE_INNER),
+    ("left eye", (7753, 7738), 2, None),
+    ("left eye, outer corner", (7738,), 3, face_mesh.LEFT_EYE_OUTER),
+    ("right eye, inner corner", (1077,), 4, face_mesh.RIGHT_EYE_INNER),
+    ("right eye", (1077, 1062), 5, None),
+    ("right eye, outer corner", (1062,), 6, face_mesh.RIGHT_EYE_OUTER),
+    ("mouth, left corner", (7256,), 9, face_mesh.MOUTH_LEFT),
+    ("mouth, right corner", (527,), 10, face_mesh.MOUTH_RIGHT),
 )
 MIN_VISIBILITY = 0.5
 MIN_POINTS = 5

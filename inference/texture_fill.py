@@ -21,10 +21,14 @@ The bands are then smoothed along the axis (a running median over ``SMOOTH_BANDS
 hem). A part the photo does not show at all takes its left/right counterpart's profile, else the median of
 everything seen.
 
+The head's side colours come from the photo's outline of the head at each band's height (just inside the person
+mask, beside the fitted head), not from its vertices: the photo shows a head's sides as its outline (hair framing a
+face, ears, the sides of a neck), which a fitted head never matches closely enough for its rim vertices to land on.
 The head (with the neck) has one more rule: the back of the head is hair down to the mouth's level for anyone whose
 top of the head shows hair (short hair covers the back of the skull to the nape even where the sides show ears),
 so those bands take the colour of the top of the head (``hair``: what the photo shows at the head's top outline; a
-bald head gives skin); below, the side rule
+bald head gives skin), and so do the bands further down to the lowest whose sides show that hair (long hair hangs on
+to where the photo last shows it, behind a jaw that hides it); below, the side rule
 applies (long hair seen at the sides of the neck carries over the back of the neck, a bare neck stays skin).
 
 The fill of an unseen vertex is its dominant colour plus the residual of the seen colours around it (photo minus
@@ -74,8 +78,10 @@ def weighted_median(groups, values, weights, n_groups):
 
 
 def _spread(centres, med, valid):
-    """Band values where valid, linearly interpolated (constant beyond the ends) elsewhere."""
-    return np.stack([np.interp(centres, centres[valid], med[valid, c]) for c in range(med.shape[1])], 1)
+    """Band values where valid, elsewhere the nearest valid band's (garments meet in steps, not blends)."""
+    k = np.nonzero(valid)[0]
+    nearest = k[np.argmin(np.abs(centres[:, None] - centres[k][None]), axis=1)]
+    return med[nearest]
 
 
 def same_garment(colours, ref, light_ratio=None):
@@ -87,19 +93,25 @@ def same_garment(colours, ref, light_ratio=None):
     return (np.abs(shade) < np.log(light_ratio or LIGHT_RATIO)) & (np.abs(d - shade[:, None]).max(axis=1) < HUE_TOL)
 
 
-def _sides(s, az, seen, colours, lo, nb, cap=None):
+def _sides(s, az, seen, colours, lo, nb, cap=None, outline=None):
     """One part's bands (module docstring, step 1): the side colour of each band, whether it has one of its own, and
     the run of one garment it belongs to (-1: none); None without seen side colours. ``cap``: bands above this
     point of the axis take the statistics of the bands below it (the torso above the shoulders: at the base of the
-    neck a collar or an opening fills the view, and its sides are the shoulders' tops)."""
+    neck a collar or an opening fills the view, and its sides are the shoulders' tops). ``outline``: a function of
+    band centres giving the photo's colour just inside the part's outline at each (NaN where none), used instead of
+    the vertices' (the head, whose sides the photo shows as its outline: hair framing a face, ears, a neck)."""
     if not seen.any():
         return None
     b = np.clip(((s - lo) / BIN_M).astype(np.int64), 0, nb - 1)
     centres = lo + (np.arange(nb) + 0.5) * BIN_M
-    ref = max(np.percentile(az[seen], RIM_PERCENTILE), 1.0)
-    rim = np.clip((az - RIM_FROM * ref) / ((1.0 - RIM_FROM) * ref), 0.0, 1.0)
-    sel = seen & (rim > 0)
-    side, tot = weighted_median(b[sel], colours[sel], rim[sel], nb)
+    if outline is not None:
+        side = np.asarray(outline(centres), dtype=np.float64)
+        tot = np.where(np.isnan(side[:, 0]), 0.0, MIN_RIM_WEIGHT)
+    else:
+        ref = max(np.percentile(az[seen], RIM_PERCENTILE), 1.0)
+        rim = np.clip((az - RIM_FROM * ref) / ((1.0 - RIM_FROM) * ref), 0.0, 1.0)
+        sel = seen & (rim > 0)
+        side, tot = weighted_median(b[sel], colours[sel], rim[sel], nb)
     valid = tot >= MIN_RIM_WEIGHT
     if cap is not None and (valid & (centres <= cap)).any():
         valid &= centres <= cap
@@ -162,16 +174,25 @@ class Matcap:
         return map_coordinates(self.grid, [q[:, 1], q[:, 0]], order=1, mode="nearest")
 
 
-def dominant_colours(verts, parts, axes, colours, seen, normals, head_levels=None, hair=None):
+def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, levels=None, hair=None,
+                     head_outline=None):
     """(V, 3) dominant colour of each vertex's part at its height along the part's axis, shaded by the photo's
-    light (``Matcap``; see the module docstring). ``head_levels``: the mouth's position along the head's axis
-    (metres), and ``hair``: the colour at the top of the head, for the hair rule (not applied without both)."""
+    light (``Matcap``; see the module docstring). ``heights``: each vertex's position along its part's axis
+    (metres; default: measured in the photo pose; the caller may measure them in the rest pose, where a waistband is
+    level); ``levels``: on the same axes, "shoulders" (the torso's, default from the arms' axes in the photo pose)
+    and "mouth" (the head's), and ``hair``: the colour at the top of the head, for the hair rule (not applied
+    without both); ``head_outline``: the head's side colours from the photo's outline (``_sides``)."""
     from scipy.ndimage import median_filter
 
     s, az, _ = part_coordinates(verts, parts, axes)
-    # the shoulders' level on the torso's axis (the upper arms' axes start at the shoulder joints)
-    arms = [PARTS.index("upperarm.L"), PARTS.index("upperarm.R")]
-    shoulders, _, _ = part_coordinates(axes[arms, 0], np.full(2, TORSO), axes)
+    levels = dict(levels or {})
+    if heights is not None:
+        s = np.asarray(heights, dtype=np.float64)
+    elif "shoulders" not in levels:
+        # the shoulders' level on the torso's axis (the upper arms' axes start at the shoulder joints)
+        arms = [PARTS.index("upperarm.L"), PARTS.index("upperarm.R")]
+        levels["shoulders"] = float(part_coordinates(axes[arms, 0], np.full(2, TORSO), axes)[0].mean())
+    head_levels = levels.get("mouth")
     bands = {}
     pool_v, pool_p = [], []
     for p in range(len(PARTS)):
@@ -180,7 +201,8 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, head_levels=Non
             continue
         lo = s[idx].min()
         nb = max(1, int(np.ceil((s[idx].max() - lo) / BIN_M)) + 1)
-        got = _sides(s[idx], az[idx], seen[idx], colours[idx], lo, nb, shoulders.mean() if p == TORSO else None)
+        got = _sides(s[idx], az[idx], seen[idx], colours[idx], lo, nb, levels.get("shoulders") if p == TORSO else None,
+                     head_outline if p == HEAD else None)
         if got is None:
             continue
         b, side, valid, run = got
@@ -223,7 +245,11 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, head_levels=Non
         lit.append(idx[pick])
         ratios.append(_luma(colours[idx][pick]) / np.maximum(_luma(out[b[pick]]), 1e-4))
         if p == HEAD and head_levels is not None and hair is not None:
-            out[centres >= head_levels] = hair
+            # hair down to the mouth, and further down to the lowest band whose sides show the hair (long hair
+            # hangs on from the head to where the photo last shows it at the sides)
+            hairy = valid & same_garment(np.nan_to_num(side), np.broadcast_to(hair, side.shape))
+            low = np.nonzero(hairy & (centres < head_levels))[0]
+            out[centres >= (centres[low[0]] if len(low) else head_levels)] = hair
         prof[p] = (centres, out)
     mirror = mirror_part()
     fallback = np.median(colours[seen], axis=0) if seen.any() else np.full(3, 0.5)
@@ -237,7 +263,8 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, head_levels=Non
             dom[idx] = fallback
             continue
         centres, vals = src
-        dom[idx] = np.stack([np.interp(s[idx], centres, vals[:, c]) for c in range(3)], 1)
+        k = np.clip(np.round((s[idx] - centres[0]) / BIN_M).astype(np.int64), 0, len(centres) - 1)
+        dom[idx] = vals[k]                    # each vertex takes its band's colour: a hem stays a step
     if lit:
         dom *= Matcap(normals[np.concatenate(lit)], np.concatenate(ratios))(normals)[:, None]
     return dom
@@ -278,14 +305,15 @@ def fade_residual(L, known, residual, decay=DECAY_M):
     return out
 
 
-def fill_colours(verts, faces, parts, axes, colours, conf, normals, head_levels=None, hair=None):
+def fill_colours(verts, faces, parts, axes, colours, conf, normals, heights=None, levels=None, hair=None,
+                 head_outline=None):
     """(V, 3) fill colours and (V, 3) dominant colours: the fill is the seen colour where seen, elsewhere the part's
     dominant colour plus the faded residual of the seen colours around. ``colours`` are the photo's colours at the
     vertices (valid where ``conf`` > 0)."""
     verts = np.asarray(verts, dtype=np.float64)
     parts = np.asarray(parts, dtype=np.int64)
     seen = conf >= SEEN_CONF
-    dom = dominant_colours(verts, parts, axes, colours, seen, normals, head_levels, hair)
+    dom = dominant_colours(verts, parts, axes, colours, seen, normals, heights, levels, hair, head_outline)
     L = part_laplacian(verts, faces, parts)
     res = fade_residual(L, seen, colours[seen] - dom[seen])
     fill = np.clip(dom + res, 0.0, 1.0)
