@@ -16,41 +16,17 @@ import numpy as np
 import pytest
 
 from builtin_eval import opencv_project, umeyama, zbuffer_raster
+from render_texture_cases import load_cases, own_corners
 from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
 from character_from_photo.inference.person import detect_person
 from character_from_photo.inference.photo import load_photo
 
-CASE_SCRIPT = "render_texture_cases.py"
 N_POINTS = 120_000
 INTERIOR_M = 0.02   # colour errors are measured this far inside a garment's edge on the true body
 CORNER_NEAR_M = 0.008  # a facial corner is judged by the seen vertices this close to it (1.5× if fewer than 5)
 # the issue's bound, 2 % of the head's height, on the face seen from the front; 3 % on the face turned 20°, whose far
 # mouth corner lands 2.8 % off: the face mesh model itself puts that corner 3 px (2.3 %) beside it (BlazePose too)
 CORNER_TOL = {"hands_print_hair": 0.02, "open_jacket": 0.03}
-
-
-def load_cases():
-    """Rendered cases: the photo-stage items (``photo_fixture.load_photos``) with their truth and back render."""
-    from pathlib import Path
-    import photo_fixture
-
-    here = Path(photo_fixture.__file__).resolve().parent
-    key = [here / "render_people.py"] + [photo_fixture.ROOT / f for f in ("rigging/anny.py", "rigging/skinning.py",
-                                                                        "rigging/body_model.py",
-                                                                        "assets/anny/PROVENANCE.json")]
-    folder = photo_fixture.render_photos(base=photo_fixture.ROOT / "build" / "fixtures" / "texture_cases",
-                                         script=here / CASE_SCRIPT, key_files=key)
-    items = photo_fixture.load_photos(folder)
-    for it in items:
-        d = Path(it["photo"]).parent
-        with np.load(d / "truth.npz") as z:
-            it["labels"] = z["labels"].astype(str)
-            it["truth_colours"] = z["colours"]
-        from PIL import Image
-        it["back_photo"] = np.asarray(Image.open(d / "back" / "photo.png").convert("RGB"), np.float64) / 255.0
-        with np.load(d / "back" / "mesh.npz") as z:
-            it["back_verts"] = z["verts"]
-    return {it["name"]: it for it in items}
 
 
 @pytest.fixture(scope="module")
@@ -226,27 +202,6 @@ def test_long_hair_covers_the_back_of_the_head(results):
     assert share > 0.9
 
 
-def _own_corners(model):
-    """Vertex indices of the head's own eye corners (the ends along x of its eyelid openings) and mouth corners
-    (the ends of its lips' parting line), of its crown and of its chin, from the MakeHuman base mesh's segmentation
-    (not the product's)."""
-    from render_texture_cases import anny_segmentation
-
-    seg = anny_segmentation(model)
-    T = np.asarray(model.template)
-    f = np.asarray(model.faces)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    out = {}
-    for feat, lab in (("eye.L", "eye_cavity.L"), ("eye.R", "eye_cavity.R"), ("mouth", "mouth_cavity")):
-        # the skin's side of the opening (the cavity's own rim faces inwards, away from the camera)
-        ring = np.unique(e[(seg[e[:, 0]] == lab) & (seg[e[:, 1]] == "head"), 1])
-        out[feat] = (ring[np.argmin(T[ring, 0])], ring[np.argmax(T[ring, 0])])
-    head = np.nonzero(seg == "head")[0]
-    crown = head[np.argmax(T[head, 1])]
-    front = head[(np.abs(T[head, 0]) < 0.01) & (T[head, 2] > T[out["mouth"][0], 2] - 0.03)]
-    return out, crown, front[np.argmin(T[front, 1])]
-
-
 def test_eye_and_mouth_corners_land_on_the_head_s_own(results):
     """The photo's eyes and mouth on the character's head: the head's own eye corners (the ends of its eyelid
     openings) and mouth corners (the ends of its lips' parting line) take their colour from where the photo shows
@@ -267,7 +222,7 @@ def test_eye_and_mouth_corners_land_on_the_head_s_own(results):
     for name, r in results.items():
         rec, it = r["rec"], r["item"]
         model = rec.model
-        corners, crown, chin = _own_corners(model)
+        corners, crown, chin = own_corners(model)
         c = it["camera"]
         nb = it["body_vertex_count"]
         true_px, _ = opencv_project(c["K"], it["verts"][:nb] @ np.asarray(c["R"]).T + np.asarray(c["t"]))
@@ -315,12 +270,12 @@ def test_eye_and_mouth_corners_land_on_the_head_s_own(results):
     assert not bad, f"facial corners off by more than allowed (CORNER_TOL): {bad}"
 
 
-def test_the_face_alignment_uses_the_head_s_own_corners():
+def test_the_face_alignment_uses_the_head_sown_corners():
     """The product's facial feature vertices (texture_face.FEATURES) are the corners the segmentation gives."""
     from character_from_photo.inference.texture_face import FEATURES
     from character_from_photo.rigging.anny import load_anny
 
-    corners, _, _ = _own_corners(load_anny())
+    corners, _, _ = own_corners(load_anny())
     by_name = {f[0]: f[1] for f in FEATURES}
     assert by_name["left eye, inner corner"] == (corners["eye.L"][0],)
     assert by_name["left eye, outer corner"] == (corners["eye.L"][1],)
