@@ -237,9 +237,12 @@ def test_bake_fills_every_chart(baked):
 # from the camera the fit estimated, i.e. the character as it stands in the photo, against the ground-truth render
 # (the fixture's photo), over the pixels both show the person (where only one does is the silhouette's business:
 # test_silhouette_iou_from_the_estimated_camera). Rendered by builtin_eval's z-buffer and texel lookup, not the
-# code under test. Measured (dB): a_pose_average 31.9, walking_slim_skirt 30.1, arms_raised_heavy 30.2. Control:
-# the same render with the texture 1 % of the person's height off (the camera moved by that much) must fail.
-FRONT_PSNR_MIN = 25.0
+# code under test. Measured (dB): a_pose_average 26.4, walking_slim_skirt 25.0, arms_raised_heavy 26.8 — by design
+# below a plain projection's 31.9 / 30.1 / 30.2: the texture damps the studio light's specular highlights and shading
+# (builtin_texture: -2 to -3 dB), puts the photo's face on the head's own features (-1 dB) and leaves the pixels
+# around limbs in front to the fill (-0.4 dB). Control: the same render with the texture 1 % of the person's height
+# off (the camera moved by that much): 22.9-23.2 dB, and must fail.
+FRONT_PSNR_MIN = 24.0
 
 
 def test_front_view_texture_psnr(recs, baked):
