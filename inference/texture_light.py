@@ -27,6 +27,7 @@ from ..texturing.bake import sample_pixels
 from ..texturing.colour import linear_to_srgb, srgb_to_linear
 
 REF_SIDE = 384
+REF_COARSE = 4     # the reference median is taken on a copy this much coarser still
 REF_FRAC = 0.2
 MAX_PATCH = 0.35   # a highlight or a shadow covers less than this share of its surroundings
 MAX_STEEPNESS = 60.0  # a highlight's luminance changes by less than this × its peak per person height (a print: more)
@@ -60,10 +61,18 @@ class LightDamping:
         if (~m).any():
             _, (ri, ci) = distance_transform_edt(~m, return_indices=True)
             small = small[ri, ci]
-        from scipy.ndimage import uniform_filter
+        from scipy.ndimage import uniform_filter, zoom
 
         size = max(3, int(round(REF_FRAC * height_px / f)) | 1)
-        self.ref = np.stack([median_filter(small[..., c], size=size, mode="nearest") for c in range(3)], -1)
+        # the median on a copy REF_COARSE times smaller again (it is smooth at this scale), brought back bilinearly
+        g = max(1, min(REF_COARSE, size // 5))
+        coarse = box_downscale(small, g) if g > 1 else small
+        cs = max(3, int(round(size / g)) | 1)
+        med = np.stack([median_filter(coarse[..., c], size=cs, mode="nearest") for c in range(3)], -1)
+        if g > 1:
+            med = zoom(med, (small.shape[0] / med.shape[0], small.shape[1] / med.shape[1], 1), order=1,
+                       mode="nearest", grid_mode=True)
+        self.ref = med
         # how much of each pixel's surroundings is as much brighter / darker: a highlight or a shadow is a patch,
         # a white shirt beside dark trousers (or the trousers beside the shirt) is a region
         ratio = (np.exp(small) @ _LUMA) / np.maximum(np.exp(self.ref) @ _LUMA, 1e-6)

@@ -229,9 +229,14 @@ def texel_surface(texels, verts, faces, normals=None):
         normals = vertex_normals(verts, faces)
     corner = faces[texels.face]
     b = texels.bary.astype(np.float64)
-    pos = np.einsum("nk,nkc->nc", b, verts[corner])
-    nrm = np.einsum("nk,nkc->nc", b, np.asarray(normals, dtype=np.float64)[corner])
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
+    normals = np.asarray(normals, dtype=np.float64)
+    # corner by corner (an einsum over (N, 3, 3) gathers is several times slower at millions of texels)
+    pos = b[:, 0:1] * verts[corner[:, 0]]
+    nrm = b[:, 0:1] * normals[corner[:, 0]]
+    for k in (1, 2):
+        pos += b[:, k:k + 1] * verts[corner[:, k]]
+        nrm += b[:, k:k + 1] * normals[corner[:, k]]
+    nrm /= np.maximum(np.sqrt(np.einsum("nc,nc->n", nrm, nrm))[:, None], 1e-30)
     return pos, nrm
 
 
