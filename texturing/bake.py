@@ -307,9 +307,13 @@ def _interpolate(texels, corner_values):
 def _surface(verts, faces, normals, face, bary):
     corner = faces[face]
     b = bary.astype(np.float64)
-    pos = np.einsum("nk,nkc->nc", b, verts[corner])
-    nrm = np.einsum("nk,nkc->nc", b, normals[corner])
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
+    # corner by corner (an einsum over (N, 3, 3) gathers is several times slower at millions of texels)
+    pos = b[:, 0:1] * verts[corner[:, 0]]
+    nrm = b[:, 0:1] * normals[corner[:, 0]]
+    for k in (1, 2):
+        pos += b[:, k:k + 1] * verts[corner[:, k]]
+        nrm += b[:, k:k + 1] * normals[corner[:, k]]
+    nrm /= np.maximum(np.sqrt(np.einsum("nc,nc->n", nrm, nrm))[:, None], 1e-30)
     return pos, nrm
 
 
@@ -322,11 +326,13 @@ def texel_surface(texels, verts, faces, normals=None):
 
 
 def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progress=None, chunk=1 << 18,
-                 texels=None):
+                 texels=None, under=None):
     """Bake colours given by ``sampler(positions (N, 3), normals (N, 3), face_index (N,))`` per texel.
 
-    The sampler returns sRGB colours in [0, 1], (N, 3), or (N, 4) with alpha. It is called in chunks of at
-    most ``chunk`` texels; positions and normals are barycentric on the mesh (normals from the vertex
+    The sampler returns sRGB colours in [0, 1], (N, 3), or (N, 4) with a fourth channel: the image's alpha, or, when
+    ``under`` (per-vertex (V, 3) sRGB colours of the mesh) is given, the weight of the sampled colour over those
+    vertex colours interpolated at the texel (in linear light; the image is then opaque). It is called in chunks of
+    at most ``chunk`` texels; positions and normals are barycentric on the mesh (normals from the vertex
     normals, renormalised). ``verts`` may be any placement of the same topology — e.g. the mesh posed as
     in the photo, so the sampler can project positions straight into the photo — the UVs only depend on
     the faces. Returns a ``BakeResult``.
@@ -336,6 +342,12 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
     normals = vertex_normals(verts, faces) if normals is None else np.asarray(normals, dtype=np.float64)
     layout = _layout(loop_uvs, size, progress, texels)
     chunk = max(int(chunk), 1)
+    under_lin = None
+    if under is not None:
+        col = np.asarray(under, dtype=np.float64)
+        if col.ndim != 2 or col.shape[1] < 3 or len(col) != len(verts):
+            raise InputError(f"Vertex colours under the sampler must be (V, 3) for the mesh, got {col.shape}.")
+        under_lin = srgb_to_linear(np.clip(col[:, :3], 0.0, 1.0))
 
     def sample(idx, face, bary):
         lin, alpha = np.empty((len(idx), 3), np.float32), None
@@ -345,7 +357,13 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
             if out.ndim != 2 or out.shape[0] != len(pos) or out.shape[1] not in (3, 4):
                 raise InputError(f"The colour sampler returned {out.shape}; expected (N, 3) or (N, 4).")
             lin[s:s + chunk] = srgb_to_linear(np.clip(out[:, :3], 0.0, 1.0))
-            if out.shape[1] == 4:
+            if out.shape[1] == 4 and under_lin is not None:   # the sampled colour's weight over the vertex colours
+                corner = faces[face[s:s + chunk]]
+                b = bary[s:s + chunk].astype(np.float64)
+                base = sum(b[:, k:k + 1] * under_lin[corner[:, k]] for k in range(3))
+                w = np.clip(out[:, 3:4], 0.0, 1.0)
+                lin[s:s + chunk] = w * lin[s:s + chunk] + (1.0 - w) * base
+            elif out.shape[1] == 4:
                 if alpha is None:
                     alpha = np.ones(len(idx))
                 alpha[s:s + chunk] = out[:, 3]

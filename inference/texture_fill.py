@@ -1,0 +1,321 @@
+"""The colours the photo does not show (the back, and whatever a limb hides), built per part from the part's own
+seen colours — never mirrored from the front, never taken from another part.
+
+Per part (``texture_parts``: head, torso, sleeves, legs, …) and per band of its axis (``BIN_M`` wide, so the
+waistband, a sleeve's hem and the hairline stay at their heights), the *dominant* colour is found in two steps:
+1. the weighted median of the part's seen colours at its sides, i.e. the outermost ring the photo shows: weights
+   rise from 0 at ``RIM_FROM`` × to 1 at the ``RIM_PERCENTILE``-th percentile of the part's seen azimuths about its
+   axis away from the camera (``texture_parts.part_coordinates``; a torso is seen further round than a thin leg).
+   What the photo shows at a garment's sides continues round its back, while openings, prints, buttons, straps and
+   faces sit on the front;
+2. consecutive bands whose side colours are one garment under other light (``same_garment``: brighter or darker,
+   same hue) form a run (a shirt, then the trousers from the waistband down); each run takes the median of the seen
+   colours, of any azimuth, of this part and the parts it joins (the trousers on the hips and the thighs) that are
+   that garment, weighted towards the middle of the front (``FRONT_FLOOR`` + cos azimuth): the garment as the front
+   shows it, lit from the camera's side rather than at a grazing angle — as the back would be in a photo taken
+   from behind — without the features that differ from it.
+A band without side colours of its own takes the nearest bands' values along the axis. The photo's light (the
+garments' seen brightness against their front colour by surface direction, ``Matcap``) then shades the dominant
+colour, facing-away points as if turned to the camera: a statistic of the front, not a copy of it.
+The bands are then smoothed along the axis (a running median over ``SMOOTH_BANDS``, which keeps steps such as a
+hem). A part the photo does not show at all takes its left/right counterpart's profile, else the median of
+everything seen.
+
+The head's side colours come from the photo's outline of the head at each band's height (just inside the person
+mask, beside the fitted head), not from its vertices: the photo shows a head's sides as its outline (hair framing a
+face, ears, the sides of a neck), which a fitted head never matches closely enough for its rim vertices to land on.
+The head (with the neck) has one more rule: the back of the head is hair down to the mouth's level for anyone whose
+top of the head shows hair (short hair covers the back of the skull to the nape even where the sides show ears),
+so those bands take the colour of the top of the head (``hair``: what the photo shows at the head's top outline; a
+bald head gives skin), and so do the bands further down to the lowest whose sides show that hair (long hair hangs on
+to where the photo last shows it, behind a jaw that hides it); below, the side rule
+applies (long hair seen at the sides of the neck carries over the back of the neck, a bare neck stays skin).
+
+The fill of an unseen vertex is its dominant colour plus the residual of the seen colours around it (photo minus
+dominant) carried into the unseen area and fading over ``DECAY_M`` (a screened Laplace solve on the part's own edges,
+edge weights 1/length²): the seam at the silhouette is continuous, and a front feature at the rim fades within a few
+centimetres instead of being copied onto the back.
+"""
+
+import numpy as np
+
+from .texture_parts import HEAD, PARTS, TORSO, compatible, mirror_part, part_coordinates
+
+BIN_M = 0.02        # metres along a part's axis per band of statistics
+RIM_PERCENTILE = 90.0  # a part's seen azimuths: this percentile is its rim…
+RIM_FROM = 0.5      # …and a seen sample's weight in the side statistics rises from this fraction of it to 1 at it
+MIN_RIM_WEIGHT = 0.5  # a band with less side weight takes its neighbours' statistics
+LIGHT_RATIO = 1.8   # a seen colour is the side's garment if brighter or darker by less than this factor…
+HUE_TOL = 0.2      # …and its channels' log ratios differ from the side colour's by less than this
+FRONT_FLOOR = 0.1   # a garment's front colour: its seen colours weighted by cos azimuth plus this…
+MIN_FRONT_WEIGHT = 1.0  # …from the run's own bands when they weigh this much, else with the parts it joins
+MATCAP_BINS = 8             # the photo's light, measured in bins of the normal's camera-frame (x, y)…
+MIN_SHADE_SAMPLES = 5       # …with at least this many samples; its factor stays between these:
+SHADE_MIN, SHADE_MAX = 0.3, 1.5
+SMOOTH_BANDS = 5
+DECAY_M = 0.04      # metres over which the seen residual fades into the unseen area
+SEEN_CONF = 0.5     # vertices at least this confident count as seen
+
+
+def weighted_median(groups, values, weights, n_groups):
+    """Per-group weighted median of each column of ``values`` (N, C): (n_groups, C), and each group's total weight
+    (groups without samples get 0 and NaN)."""
+    C = values.shape[1]
+    out = np.full((n_groups, C), np.nan)
+    total = np.bincount(groups, weights=weights, minlength=n_groups)
+    if not len(groups):
+        return out, total
+    for c in range(C):
+        order = np.lexsort((values[:, c], groups))
+        g, v, w = groups[order], values[order, c], weights[order]
+        cum = np.cumsum(w)
+        start = np.searchsorted(g, np.arange(n_groups))          # first sample of each group
+        before = np.where(start > 0, cum[np.maximum(start - 1, 0)], 0.0)
+        pos = np.searchsorted(cum, before + 0.5 * total)          # first sample whose cumulative weight passes half
+        has = total > 0
+        out[has, c] = v[np.minimum(pos[has], len(v) - 1)]
+    return out, total
+
+
+def _spread(centres, med, valid):
+    """Band values where valid, elsewhere the nearest valid band's (garments meet in steps, not blends)."""
+    k = np.nonzero(valid)[0]
+    nearest = k[np.argmin(np.abs(centres[:, None] - centres[k][None]), axis=1)]
+    return med[nearest]
+
+
+def same_garment(colours, ref, light_ratio=None):
+    """(N,) bool: ``colours`` could be ``ref`` (both (N, 3) sRGB) under other light: in log space, the shift shared by
+    the three channels (shading) is under ``light_ratio`` (default ``LIGHT_RATIO``) and what differs between the
+    channels under ``HUE_TOL``."""
+    d = np.log(colours + 0.02) - np.log(ref + 0.02)
+    shade = d.mean(axis=1)
+    return (np.abs(shade) < np.log(light_ratio or LIGHT_RATIO)) & (np.abs(d - shade[:, None]).max(axis=1) < HUE_TOL)
+
+
+def _sides(s, az, seen, colours, lo, nb, cap=None, outline=None):
+    """One part's bands (module docstring, step 1): the side colour of each band, whether it has one of its own, and
+    the run of one garment it belongs to (-1: none); None without seen side colours. ``cap``: bands above this
+    point of the axis take the statistics of the bands below it (the torso above the shoulders: at the base of the
+    neck a collar or an opening fills the view, and its sides are the shoulders' tops). ``outline``: a function of
+    band centres giving the photo's colour just inside the part's outline at each (NaN where none), used instead of
+    the vertices' (the head, whose sides the photo shows as its outline: hair framing a face, ears, a neck)."""
+    if not seen.any():
+        return None
+    b = np.clip(((s - lo) / BIN_M).astype(np.int64), 0, nb - 1)
+    centres = lo + (np.arange(nb) + 0.5) * BIN_M
+    if outline is not None:
+        side = np.asarray(outline(centres), dtype=np.float64)
+        tot = np.where(np.isnan(side[:, 0]), 0.0, MIN_RIM_WEIGHT)
+    else:
+        ref = max(np.percentile(az[seen], RIM_PERCENTILE), 1.0)
+        rim = np.clip((az - RIM_FROM * ref) / ((1.0 - RIM_FROM) * ref), 0.0, 1.0)
+        sel = seen & (rim > 0)
+        side, tot = weighted_median(b[sel], colours[sel], rim[sel], nb)
+    valid = tot >= MIN_RIM_WEIGHT
+    if cap is not None and (valid & (centres <= cap)).any():
+        valid &= centres <= cap
+    if not valid.any():
+        valid = tot > 0
+        if not valid.any():
+            return None
+    # runs of bands whose side colours are one garment (a shirt, then the trousers from the waistband down)
+    run = np.full(nb, -1)
+    first = None
+    for k in np.nonzero(valid)[0]:          # a loop over a part's bands (tens), not over vertices
+        if first is None or not same_garment(side[k][None], first[None])[0]:
+            first = side[k]
+            run[k] = run.max() + 1
+        else:
+            run[k] = run.max()
+    return b, side, valid, run
+
+
+def _luma(c):
+    return c @ np.array([0.2126, 0.7152, 0.0722])
+
+
+class Matcap:
+    """The photo's light as a function of the surface's direction in the camera frame: the median brightness of
+    the seen garments against their front colour, in ``MATCAP_BINS``² bins of the normal's (x, y), holes filled
+    from the nearest bins. A point facing away is shaded as the same direction turned to face the camera
+    (x mirrored): the back lit as a photo taken from behind under the same light would show it, so the rims meet
+    it without a step and the middle of the back is as bright as the middle of the front."""
+
+    def __init__(self, normals, ratio):
+        from scipy.ndimage import distance_transform_edt, uniform_filter
+
+        n = MATCAP_BINS
+        ij = self._bins(normals)
+        med, cnt = weighted_median(ij, np.asarray(ratio)[:, None], np.ones(len(ij)), n * n)
+        has = (cnt >= MIN_SHADE_SAMPLES).reshape(n, n)
+        grid = np.ones((n, n))
+        if has.any():
+            grid = np.where(has, med[:, 0].reshape(n, n), np.nan)
+            _, (ri, ci) = distance_transform_edt(~has, return_indices=True)
+            grid = uniform_filter(grid[ri, ci], size=3, mode="nearest")
+        self.grid = np.clip(grid, SHADE_MIN, SHADE_MAX)
+
+    @staticmethod
+    def _bins(normals):
+        n = MATCAP_BINS
+        q = np.clip(((np.asarray(normals)[:, :2] + 1.0) * 0.5 * n).astype(np.int64), 0, n - 1)
+        return q[:, 1] * n + q[:, 0]
+
+    def __call__(self, normals):
+        """(N,) brightness factor for camera-frame unit normals (facing away: seen from behind), bilinear between
+        the bins' centres."""
+        from scipy.ndimage import map_coordinates
+
+        m = np.array(normals, dtype=np.float64)
+        away = m[:, 2] < 0
+        m[away, 0] *= -1.0
+        q = (m[:, :2] + 1.0) * 0.5 * MATCAP_BINS - 0.5          # bin coordinates, centres at integers
+        return map_coordinates(self.grid, [q[:, 1], q[:, 0]], order=1, mode="nearest")
+
+
+def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, levels=None, hair=None,
+                     head_outline=None):
+    """(V, 3) dominant colour of each vertex's part at its height along the part's axis, shaded by the photo's
+    light (``Matcap``; see the module docstring). ``heights``: each vertex's position along its part's axis
+    (metres; default: measured in the photo pose; the caller may measure them in the rest pose, where a waistband is
+    level); ``levels``: on the same axes, "shoulders" (the torso's, default from the arms' axes in the photo pose)
+    and "mouth" (the head's), and ``hair``: the colour at the top of the head, for the hair rule (not applied
+    without both); ``head_outline``: the head's side colours from the photo's outline (``_sides``)."""
+    from scipy.ndimage import median_filter
+
+    s, az, _ = part_coordinates(verts, parts, axes)
+    levels = dict(levels or {})
+    if heights is not None:
+        s = np.asarray(heights, dtype=np.float64)
+    elif "shoulders" not in levels:
+        # the shoulders' level on the torso's axis (the upper arms' axes start at the shoulder joints)
+        arms = [PARTS.index("upperarm.L"), PARTS.index("upperarm.R")]
+        levels["shoulders"] = float(part_coordinates(axes[arms, 0], np.full(2, TORSO), axes)[0].mean())
+    head_levels = levels.get("mouth")
+    bands = {}
+    pool_v, pool_p = [], []
+    for p in range(len(PARTS)):
+        idx = np.nonzero(parts == p)[0]
+        if not len(idx):
+            continue
+        lo = s[idx].min()
+        nb = max(1, int(np.ceil((s[idx].max() - lo) / BIN_M)) + 1)
+        got = _sides(s[idx], az[idx], seen[idx], colours[idx], lo, nb, levels.get("shoulders") if p == TORSO else None,
+                     head_outline if p == HEAD else None)
+        if got is None:
+            continue
+        b, side, valid, run = got
+        # the garment as the front shows it: seen colours of any azimuth that match their band's side colour
+        pick = seen[idx] & valid[b]
+        pick[pick] = same_garment(colours[idx][pick], side[b[pick]])
+        bands[p] = (idx, lo, nb, b, side, valid, run, pick)
+        pool_v.append(idx[pick])
+        pool_p.append(np.full(int(pick.sum()), p))
+    pool_v = np.concatenate(pool_v) if pool_v else np.zeros(0, np.int64)
+    pool_p = np.concatenate(pool_p) if pool_p else np.zeros(0, np.int64)
+    near_parts = compatible()
+    prof, lit, ratios = {}, [], []
+    for p, (idx, lo, nb, b, side, valid, run, pick) in bands.items():
+        # each run takes the median of its own picked colours, towards the middle of the front; a run with too few
+        # looks in the parts it joins for colours of its garment (the hips' trousers on the thighs)
+        front = FRONT_FLOOR + np.clip(np.cos(np.radians(az[idx][pick])), 0.0, 1.0)
+        nr = int(run.max()) + 1
+        med, tot = weighted_median(run[b[pick]], colours[idx][pick], front, nr)
+        out = side.copy()
+        for r in range(nr):
+            ks = np.nonzero(run == r)[0]
+            if tot[r] >= MIN_FRONT_WEIGHT:
+                out[ks] = med[r]
+                continue
+            m = near_parts[p][pool_p] & (pool_p != p)
+            m[m] = same_garment(colours[pool_v[m]], np.broadcast_to(np.median(side[ks], axis=0), (int(m.sum()), 3)))
+            w = FRONT_FLOOR + np.clip(np.cos(np.radians(az[pool_v[m]])), 0.0, 1.0)
+            if w.sum() + tot[r] >= MIN_FRONT_WEIGHT:
+                allc = np.concatenate([colours[idx][pick][run[b[pick]] == r], colours[pool_v[m]]])
+                allw = np.concatenate([front[run[b[pick]] == r], w])
+                out[ks] = weighted_median(np.zeros(len(allw), np.int64), allc, allw, 1)[0][0]
+            elif tot[r] > 0:
+                out[ks] = med[r]
+        centres = lo + (np.arange(nb) + 0.5) * BIN_M
+        out = _spread(centres, out, valid)
+        if nb >= 3:
+            out = median_filter(out, size=(min(SMOOTH_BANDS, nb | 1), 1), mode="nearest")
+        # the garment's brightness against its front colour, for the light's shading (``Matcap``)
+        lit.append(idx[pick])
+        ratios.append(_luma(colours[idx][pick]) / np.maximum(_luma(out[b[pick]]), 1e-4))
+        if p == HEAD and head_levels is not None and hair is not None:
+            # hair down to the mouth, and further down to the lowest band whose sides show the hair (long hair
+            # hangs on from the head to where the photo last shows it at the sides)
+            hairy = valid & same_garment(np.nan_to_num(side), np.broadcast_to(hair, side.shape))
+            low = np.nonzero(hairy & (centres < head_levels))[0]
+            out[centres >= (centres[low[0]] if len(low) else head_levels)] = hair
+        prof[p] = (centres, out)
+    mirror = mirror_part()
+    fallback = np.median(colours[seen], axis=0) if seen.any() else np.full(3, 0.5)
+    dom = np.empty((len(verts), 3))
+    for p in range(len(PARTS)):
+        idx = np.nonzero(parts == p)[0]
+        if not len(idx):
+            continue
+        src = prof.get(p) or prof.get(int(mirror[p]))
+        if src is None:
+            dom[idx] = fallback
+            continue
+        centres, vals = src
+        k = np.clip(np.round((s[idx] - centres[0]) / BIN_M).astype(np.int64), 0, len(centres) - 1)
+        dom[idx] = vals[k]                    # each vertex takes its band's colour: a hem stays a step
+    if lit:
+        dom *= Matcap(normals[np.concatenate(lit)], np.concatenate(ratios))(normals)[:, None]
+    return dom
+
+
+def part_laplacian(verts, faces, parts):
+    """Sparse V×V Laplacian over the edges whose two ends are in the same part, edge weights 1/length²."""
+    import scipy.sparse as sp
+
+    f = np.asarray(faces, dtype=np.int64)
+    n = len(verts)
+    key = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    e = np.unique(key[:, 0] * n + key[:, 1])
+    i, j = e // n, e % n
+    keep = parts[i] == parts[j]
+    i, j = i[keep], j[keep]
+    w = 1.0 / np.maximum(np.sum((verts[i] - verts[j]) ** 2, axis=1), 1e-8)
+    A = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)).tocsr()
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    return sp.diags(deg) - A
+
+
+def fade_residual(L, known, residual, decay=DECAY_M):
+    """The residual (V, C) at ``known`` vertices carried into the others, fading over ``decay`` metres."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    n = L.shape[0]
+    out = np.zeros((n, residual.shape[1]))
+    out[known] = residual
+    unknown = np.nonzero(~known)[0]
+    if not len(unknown) or not known.any():
+        return out
+    L = L.tocsr()
+    Luu = (L[unknown][:, unknown] + sp.identity(len(unknown)) / decay ** 2).tocsc()
+    rhs = -(L[unknown][:, np.nonzero(known)[0]] @ residual)
+    out[unknown] = splu(Luu).solve(rhs)
+    return out
+
+
+def fill_colours(verts, faces, parts, axes, colours, conf, normals, heights=None, levels=None, hair=None,
+                 head_outline=None):
+    """(V, 3) fill colours and (V, 3) dominant colours: the fill is the seen colour where seen, elsewhere the part's
+    dominant colour plus the faded residual of the seen colours around. ``colours`` are the photo's colours at the
+    vertices (valid where ``conf`` > 0)."""
+    verts = np.asarray(verts, dtype=np.float64)
+    parts = np.asarray(parts, dtype=np.int64)
+    seen = conf >= SEEN_CONF
+    dom = dominant_colours(verts, parts, axes, colours, seen, normals, heights, levels, hair, head_outline)
+    L = part_laplacian(verts, faces, parts)
+    res = fade_residual(L, seen, colours[seen] - dom[seen])
+    fill = np.clip(dom + res, 0.0, 1.0)
+    fill[seen] = colours[seen]
+    return fill, dom
