@@ -14,7 +14,10 @@ waistband, a sleeve's hem and the hairline stay at their heights), the *dominant
    that garment, weighted towards the middle of the front (``FRONT_FLOOR`` + cos azimuth): the garment as the front
    shows it, lit from the camera's side rather than at a grazing angle — as the back would be in a photo taken
    from behind — without the features that differ from it.
-A band without side colours of its own takes the nearest bands' values along the axis. The photo's light (the
+A band without side colours of its own takes the nearest valid band's value along the axis, or, when its own seen
+colours are nearer to them, the valid band's on its other side or (the hips) the thighs' garment: the front's evidence
+only chooses among garments the sides show, so a print is never copied. A hand whose colour came out as a garment's
+of the body around it (the fitted hand lay on the sleeve or the trousers in the photo) takes the face's skin. The photo's light (the
 garments' seen brightness against their front colour by surface direction, ``Matcap``) then shades the dominant
 colour, facing-away points as if turned to the camera: a statistic of the front, not a copy of it.
 The bands are then smoothed along the axis (a running median over ``SMOOTH_BANDS``, which keeps steps such as a
@@ -39,7 +42,7 @@ centimetres instead of being copied onto the back.
 
 import numpy as np
 
-from .texture_parts import HEAD, PARTS, TORSO, compatible, mirror_part, part_coordinates
+from .texture_parts import HEAD, PART_INDEX, PARTS, TORSO, compatible, mirror_part, part_coordinates
 
 BIN_M = 0.02        # metres along a part's axis per band of statistics
 RIM_PERCENTILE = 90.0  # a part's seen azimuths: this percentile is its rim…
@@ -55,6 +58,9 @@ SHADE_MIN, SHADE_MAX = 0.3, 1.5
 SMOOTH_BANDS = 5
 DECAY_M = 0.04      # metres over which the seen residual fades into the unseen area
 SEEN_CONF = 0.5     # vertices at least this confident count as seen
+FACE_AZ = 30.0      # the face's skin: the head's seen colours within this azimuth of the camera
+HANDS = (PART_INDEX["hand.L"], PART_INDEX["hand.R"])
+THIGHS = (PART_INDEX["upperleg.L"], PART_INDEX["upperleg.R"])
 
 
 def weighted_median(groups, values, weights, n_groups):
@@ -77,11 +83,24 @@ def weighted_median(groups, values, weights, n_groups):
     return out, total
 
 
-def _spread(centres, med, valid):
-    """Band values where valid, elsewhere the nearest valid band's (garments meet in steps, not blends)."""
+def _fill_bands(centres, out, valid, b, seen, colours, extra=()):
+    """Band values where valid; elsewhere the nearest valid band's (garments meet in steps, not blends), unless the
+    band's own seen colours are nearer to the valid band on its other side or to one of ``extra`` (the colours of
+    the garments of the parts it joins, e.g. the thighs' for the hips): the band then takes that — the front's
+    evidence only chooses among garments the sides show, so a print or an opening is never copied."""
     k = np.nonzero(valid)[0]
-    nearest = k[np.argmin(np.abs(centres[:, None] - centres[k][None]), axis=1)]
-    return med[nearest]
+    res = out[k[np.argmin(np.abs(centres[:, None] - centres[k][None]), axis=1)]].copy()
+    for j in np.nonzero(~valid)[0]:          # a loop over a part's bands (tens), not over vertices
+        mine = seen & (b == j)
+        if mine.sum() < 3:
+            continue
+        own = np.median(colours[mine], axis=0)
+        below, above = k[k < j], k[k > j]
+        cands = [out[below[-1]]] if len(below) else []
+        cands += [out[above[0]]] if len(above) else []
+        cands += [np.asarray(e, dtype=np.float64) for e in extra]
+        res[j] = cands[int(np.argmin([np.linalg.norm(own - c) for c in cands]))]
+    return res
 
 
 def same_garment(colours, ref, light_ratio=None):
@@ -214,9 +233,16 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
         pool_p.append(np.full(int(pick.sum()), p))
     pool_v = np.concatenate(pool_v) if pool_v else np.zeros(0, np.int64)
     pool_p = np.concatenate(pool_p) if pool_p else np.zeros(0, np.int64)
+    # the face's skin: the head's seen colours facing the camera
+    head = np.nonzero((parts == HEAD) & seen & (az < FACE_AZ))[0]
+    skin = np.median(colours[head], axis=0) if len(head) >= 10 else None
     near_parts = compatible()
     prof, lit, ratios = {}, [], []
-    for p, (idx, lo, nb, b, side, valid, run, pick) in bands.items():
+    # the legs before the torso (the hips choose among the thighs' garments), the hands last (they check theirs
+    # against everything else)
+    order = sorted(bands, key=lambda q: (q in HANDS, q == TORSO, q))
+    for p in order:
+        idx, lo, nb, b, side, valid, run, pick = bands[p]
         # each run takes the median of its own picked colours, towards the middle of the front; a run with too few
         # looks in the parts it joins for colours of its garment (the hips' trousers on the thighs)
         front = FRONT_FLOOR + np.clip(np.cos(np.radians(az[idx][pick])), 0.0, 1.0)
@@ -238,7 +264,8 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
             elif tot[r] > 0:
                 out[ks] = med[r]
         centres = lo + (np.arange(nb) + 0.5) * BIN_M
-        out = _spread(centres, out, valid)
+        out = _fill_bands(centres, out, valid, b, seen[idx], colours[idx],
+                          [prof[q][1][0] for q in THIGHS if q in prof] if p == TORSO else [])
         if nb >= 3:
             out = median_filter(out, size=(min(SMOOTH_BANDS, nb | 1), 1), mode="nearest")
         # the garment's brightness against its front colour, for the light's shading (``Matcap``)
@@ -250,6 +277,12 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
             hairy = valid & same_garment(np.nan_to_num(side), np.broadcast_to(hair, side.shape))
             low = np.nonzero(hairy & (centres < head_levels))[0]
             out[centres >= (centres[low[0]] if len(low) else head_levels)] = hair
+        if p in HANDS and skin is not None:
+            # a hand whose colour is a garment's around it took the sleeve or the trousers it rests on (the
+            # fitted hand never sits exactly on the photo's): bare hands are the face's skin
+            others = np.concatenate([prof[q][1] for q in prof if q not in HANDS and q != HEAD] or [np.zeros((0, 3))])
+            if len(others) and same_garment(np.repeat(out, len(others), 0), np.tile(others, (len(out), 1))).any():
+                out[:] = skin
         prof[p] = (centres, out)
     mirror = mirror_part()
     fallback = np.median(colours[seen], axis=0) if seen.any() else np.full(3, 0.5)
