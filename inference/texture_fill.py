@@ -17,7 +17,9 @@ waistband, a sleeve's hem and the hairline stay at their heights), the *dominant
 A band without side colours of its own takes the nearest valid band's value along the axis, or, when its own seen
 colours are nearer to them, the valid band's on its other side or (the hips) the thighs' garment: the front's evidence
 only chooses among garments the sides show, so a print is never copied. A hand whose colour came out as a garment's
-of the body around it (the fitted hand lay on the sleeve or the trousers in the photo) takes the face's skin. The photo's light (the
+of the body around it (the fitted hand lay on the sleeve or the trousers in the photo) takes the face's skin; the
+torso's sides ignore colours of the hair (unless it is skin-coloured) above ``HAIR_FROM`` of the shoulders' height:
+long hair over the shoulders is not the shirt. The photo's light (the
 garments' seen brightness against their front colour by surface direction, ``Matcap``) then shades the dominant
 colour, facing-away points as if turned to the camera: a statistic of the front, not a copy of it.
 The bands are then smoothed along the axis (a running median over ``SMOOTH_BANDS``, which keeps steps such as a
@@ -35,7 +37,8 @@ to where the photo last shows it, behind a jaw that hides it); below, the side r
 applies (long hair seen at the sides of the neck carries over the back of the neck, a bare neck stays skin).
 
 The fill of an unseen vertex is its dominant colour plus the residual of the seen colours around it (photo minus
-dominant) carried into the unseen area and fading over ``DECAY_M`` (a screened Laplace solve on the part's own edges,
+dominant, where the photo shows the garment itself: a feature of another colour carries none) carried into the unseen
+area and fading over ``DECAY_M`` (a screened Laplace solve on the part's own edges,
 edge weights 1/length²): the seam at the silhouette is continuous, and a front feature at the rim fades within a few
 centimetres instead of being copied onto the back.
 """
@@ -47,7 +50,7 @@ from .texture_parts import HEAD, PART_INDEX, PARTS, TORSO, compatible, mirror_pa
 BIN_M = 0.02        # metres along a part's axis per band of statistics
 RIM_PERCENTILE = 90.0  # a part's seen azimuths: this percentile is its rim…
 RIM_FROM = 0.5      # …and a seen sample's weight in the side statistics rises from this fraction of it to 1 at it
-MIN_RIM_WEIGHT = 0.5  # a band with less side weight takes its neighbours' statistics
+MIN_RIM_WEIGHT = 1.5  # a band with less side weight takes its neighbours' statistics
 LIGHT_RATIO = 1.8   # a seen colour is the side's garment if brighter or darker by less than this factor…
 HUE_TOL = 0.2      # …and its channels' log ratios differ from the side colour's by less than this
 FRONT_FLOOR = 0.1   # a garment's front colour: its seen colours weighted by cos azimuth plus this…
@@ -59,6 +62,7 @@ SMOOTH_BANDS = 5
 DECAY_M = 0.04      # metres over which the seen residual fades into the unseen area
 SEEN_CONF = 0.5     # vertices at least this confident count as seen
 FACE_AZ = 30.0      # the face's skin: the head's seen colours within this azimuth of the camera
+HAIR_FROM = 0.6     # hair may hang over the torso above this fraction of the shoulders' height on its axis
 HANDS = (PART_INDEX["hand.L"], PART_INDEX["hand.R"])
 THIGHS = (PART_INDEX["upperleg.L"], PART_INDEX["upperleg.R"])
 
@@ -112,13 +116,20 @@ def same_garment(colours, ref, light_ratio=None):
     return (np.abs(shade) < np.log(light_ratio or LIGHT_RATIO)) & (np.abs(d - shade[:, None]).max(axis=1) < HUE_TOL)
 
 
-def _sides(s, az, seen, colours, lo, nb, cap=None, outline=None):
+def _sides(s, az, seen, colours, lo, nb, cap=None, outline=None, exclude=None):
     """One part's bands (module docstring, step 1): the side colour of each band, whether it has one of its own, and
     the run of one garment it belongs to (-1: none); None without seen side colours. ``cap``: bands above this
     point of the axis take the statistics of the bands below it (the torso above the shoulders: at the base of the
     neck a collar or an opening fills the view, and its sides are the shoulders' tops). ``outline``: a function of
     band centres giving the photo's colour just inside the part's outline at each (NaN where none), used instead of
-    the vertices' (the head, whose sides the photo shows as its outline: hair framing a face, ears, a neck)."""
+    the vertices' (the head, whose sides the photo shows as its outline: hair framing a face, ears, a neck).
+    ``exclude``: (colour, height): seen samples of that colour above that height are not the part's garment (long
+    hair over a torso's shoulders)."""
+    if exclude is not None and seen.any():
+        colour, above = exclude
+        seen = seen.copy()
+        sel = seen & (s > above)
+        seen[sel] = ~same_garment(colours[sel], np.broadcast_to(colour, (int(sel.sum()), 3)))
     if not seen.any():
         return None
     b = np.clip(((s - lo) / BIN_M).astype(np.int64), 0, nb - 1)
@@ -212,6 +223,11 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
         arms = [PARTS.index("upperarm.L"), PARTS.index("upperarm.R")]
         levels["shoulders"] = float(part_coordinates(axes[arms, 0], np.full(2, TORSO), axes)[0].mean())
     head_levels = levels.get("mouth")
+    # the face's skin: the head's seen colours facing the camera; hair that is not skin-coloured is not a garment of
+    # the torso (long hair over the shoulders)
+    head = np.nonzero((parts == HEAD) & seen & (az < FACE_AZ))[0]
+    skin = np.median(colours[head], axis=0) if len(head) >= 10 else None
+    bald = hair is None or (skin is not None and same_garment(np.asarray(hair)[None], skin[None])[0])
     bands = {}
     pool_v, pool_p = [], []
     for p in range(len(PARTS)):
@@ -221,7 +237,9 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
         lo = s[idx].min()
         nb = max(1, int(np.ceil((s[idx].max() - lo) / BIN_M)) + 1)
         got = _sides(s[idx], az[idx], seen[idx], colours[idx], lo, nb, levels.get("shoulders") if p == TORSO else None,
-                     head_outline if p == HEAD else None)
+                     head_outline if p == HEAD else None,
+                     (hair, HAIR_FROM * levels["shoulders"]) if p == TORSO and not bald and "shoulders" in levels
+                     else None)
         if got is None:
             continue
         b, side, valid, run = got
@@ -233,9 +251,6 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
         pool_p.append(np.full(int(pick.sum()), p))
     pool_v = np.concatenate(pool_v) if pool_v else np.zeros(0, np.int64)
     pool_p = np.concatenate(pool_p) if pool_p else np.zeros(0, np.int64)
-    # the face's skin: the head's seen colours facing the camera
-    head = np.nonzero((parts == HEAD) & seen & (az < FACE_AZ))[0]
-    skin = np.median(colours[head], axis=0) if len(head) >= 10 else None
     near_parts = compatible()
     prof, lit, ratios = {}, [], []
     # the legs before the torso (the hips choose among the thighs' garments), the hands last (they check theirs
@@ -348,7 +363,11 @@ def fill_colours(verts, faces, parts, axes, colours, conf, normals, heights=None
     seen = conf >= SEEN_CONF
     dom = dominant_colours(verts, parts, axes, colours, seen, normals, heights, levels, hair, head_outline)
     L = part_laplacian(verts, faces, parts)
-    res = fade_residual(L, seen, colours[seen] - dom[seen])
+    # only the garment's own variation (light, folds) fades into the unseen: a print, a dot or a strap at the rim is
+    # not the garment's colour and carries nothing
+    res = colours[seen] - dom[seen]
+    res[~same_garment(colours[seen], dom[seen])] = 0.0
+    res = fade_residual(L, seen, res)
     fill = np.clip(dom + res, 0.0, 1.0)
     fill[seen] = colours[seen]
     return fill, dom

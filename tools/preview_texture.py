@@ -1,7 +1,7 @@
 """Pictures of the finished character's texture for people to look at: photo | character in the photo pose from the
 photo camera | the rest pose (A) from the front | from behind | from the left | the back of the head, close up.
 Everything goes through the product's own stages (reconstruct, rig, decimate, UV atlas, bake at the defaults);
-the views are unlit numpy renders of the baked texture (a little view shading so the form reads).
+the views are unlit renders of the baked texture by the test suite's own renderer.
 
 Run:  .venv/bin/python tools/preview_texture.py --out DIR PHOTO [PHOTO ...]
 
@@ -17,31 +17,16 @@ import numpy as np
 
 import core_package  # noqa: E402  (tools/: the core as a package, without bpy)
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tests", "fixtures"))
+
 
 def render_textured(verts, faces, loop_uvs, texture, camera, H, W, background=(0.25, 0.25, 0.28)):
-    """Numpy render of a UV-textured mesh (camera frame) through ``camera``, lightly view-shaded."""
-    from character_from_photo.inference.camera import project
-    from character_from_photo.inference.raster import rasterize
-    from character_from_photo.rigging.mesh import vertex_normals
-    from character_from_photo.texturing.bake import sample_image
+    """Unlit render of a UV-textured mesh (camera frame) through ``camera``: the test suite's own renderer
+    (tests/fixtures/builtin_eval.render_texture: skimage scan conversion, scipy texel lookup)."""
+    from builtin_eval import camera_matrix, ours_to_opencv, render_texture
 
-    uv, z = project(verts, camera)
-    fid, bary, _ = rasterize(uv, z, faces, H, W)
-    img = np.empty((H, W, 3))
-    img[:] = background
-    cov = fid >= 0
-    if cov.any():
-        f = fid[cov]
-        b = bary[cov].astype(np.float64)
-        tuv = np.einsum("nk,nkc->nc", b, np.asarray(loop_uvs, np.float64)[f])
-        col = sample_image(texture[..., :3], tuv) / 255.0
-        N = vertex_normals(verts, faces)
-        nrm = np.einsum("nk,nkc->nc", b, N[faces[f]])
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-        pos = np.einsum("nk,nkc->nc", b, verts[faces[f]])
-        view = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
-        shade = 0.8 + 0.2 * np.clip(np.einsum("nc,nc->n", nrm, view), 0, 1)
-        img[cov] = col * shade[:, None]
+    img, cov = render_texture(ours_to_opencv(verts), faces, loop_uvs, texture, camera_matrix(camera), H, W)
+    img[~cov] = background
     return img
 
 
