@@ -63,14 +63,14 @@ class SurfaceTexture:
         src = self._warp(points, uv, on_head)
         moved = np.any(src != uv, axis=1)
         if moved.any():   # a warped sample must still land on the person
-            inside, _ = nearest(self._vis.mask, src[moved])
+            inside = self._vis.in_mask(src[moved])
             src[np.nonzero(moved)[0][~inside]] = uv[moved][~inside]
         return self._light.damp(sample_pixels(self._photo, src), src, on_head)
 
     def with_image(self, image):
         """The same visibility and face map over another image of the photo's size (a matte, a coordinate image):
         its samplers sample ``image`` (H×W×C floats) as they would the photo, with no light damping."""
-        return replace(self, _photo=np.asarray(image, dtype=np.float64), _light=LightDamping(None, None, 0.0),
+        return replace(self, _photo=np.asarray(image), _light=LightDamping(None, None, 0.0),
                        _tree=None)
 
     def photo_sampler(self, positions, normals, face_index=None):
@@ -117,7 +117,7 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
     """
     verts = np.asarray(verts, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
-    photo = np.asarray(photo_rgb, dtype=np.float64)[..., :3]
+    photo = np.asarray(photo_rgb)[..., :3]          # float32 stays float32 (a 25-megapixel photo is 300 MB)
     mask = np.asarray(mask, dtype=bool)
     n = len(verts)
     parts = np.full(n, texture_parts.TORSO) if parts is None else np.asarray(parts, dtype=np.int64)

@@ -28,6 +28,7 @@ from ..texturing.bake import sample_pixels
 
 MAX_RASTER = 2048       # long side of the visibility raster
 BAND_RASTER = 512       # long side of the raster the occlusion bands are computed on
+MASK_RASTER = 2048      # long side of the raster the person mask's maps are computed on
 DEPTH_TOL = 0.01        # metres behind the z-buffer's front surface still counted as seen
 SLOPE_CAP = 0.02        # metres: most the z-buffer's slope over a pixel adds to the tolerance
 ERODE_FRAC = 0.006      # mask erosion, fraction of the person's height (at least 2 px)
@@ -138,7 +139,7 @@ class Visibility:
     """The photo camera's view of the posed character (see the module docstring); ``confidence`` tests points."""
 
     def __init__(self, verts, faces, parts, mask, camera, photo=None, body=None):
-        from scipy.ndimage import binary_erosion, distance_transform_edt
+        from scipy.ndimage import distance_transform_edt
 
         Hp, Wp = mask.shape
         s = min(1.0, MAX_RASTER / max(Hp, Wp))
@@ -170,20 +171,34 @@ class Visibility:
             for zb, ob in rasters:
                 self.band |= occluder_coloured(small, zb, ob, OCCLUDER_FRAC * hpx * sb, colours)
         self.incompatible = incompatible_bits()
+        # the mask's maps on a raster of at most MASK_RASTER (a 25-megapixel photo's mask is never distance-
+        # transformed at full size): the eroded mask, the distance to the outline, the nearest background colour
+        from .person import box_downscale
+
+        fm = max(1, int(np.ceil(max(Hp, Wp) / MASK_RASTER)))      # an integer factor: box filters, no resampling
+        sm = 1.0 / fm
+        self.sm = sm
+        m = mask if fm == 1 else box_downscale(mask.astype(np.float32), fm) >= 0.5
         k = max(2, int(round(ERODE_FRAC * hpx)))
-        self.mask = binary_erosion(mask, iterations=k) if mask.any() else mask
-        if not self.mask.any():
-            self.mask = mask
-        # near the outline, a sample that looks like the background right outside the mask is background that
-        # the person mask let in (between the legs, under the arms): the nearest outside pixel of every pixel
         self.photo = photo
         self.bg_band = BG_BAND_FRAC * hpx
-        if photo is not None and mask.any() and (~mask).any():
-            dist, (ri, ci) = distance_transform_edt(mask, return_indices=True)
-            self.edge_dist = dist.astype(np.float32)
-            self.bg_colour = photo[ri, ci].astype(np.float32)
+        self.edge_dist = None
+        if m.any() and (~m).any():
+            dist, (ri, ci) = distance_transform_edt(m, return_indices=True)
+            self.mask = dist > k * sm
+            if photo is not None:
+                self.edge_dist = (dist / sm).astype(np.float32)
+                small = photo if fm == 1 else box_downscale(photo, fm)
+                self.bg_colour = small[ri, ci].astype(np.float32)
         else:
-            self.edge_dist = None
+            self.mask = m
+        if not self.mask.any():
+            self.mask = m
+
+    def in_mask(self, uv):
+        """Whether the photo pixels ``uv`` (N, 2) lie inside the eroded person mask."""
+        inside, ok = nearest(self.mask, np.asarray(uv) * self.sm)
+        return inside & ok
 
     def band_fraction(self):
         """Share of the character's pixels in some occlusion band (for the numbers)."""
@@ -213,15 +228,15 @@ class Visibility:
         bits, _ = nearest(self.band, uv[cand] * self.sb)
         own, _ = nearest(self.owner, xy)
         band = (bits & self.incompatible[np.maximum(own, 0)]) != 0
-        in_mask, inside2 = nearest(self.mask, uv[cand])
+        in_mask, inside2 = nearest(self.mask, uv[cand] * self.sm)
         ok = inside & inside2 & in_mask & ~band & (z[cand] <= zb + tol)
         conf[cand[~ok]] = 0.0
         if self.edge_dist is not None:
             cand = cand[ok]
-            d, _ = nearest(self.edge_dist, uv[cand])
+            d, _ = nearest(self.edge_dist, uv[cand] * self.sm)
             near = cand[d < self.bg_band]
             if len(near):
-                bgc, _ = nearest(self.bg_colour, uv[near])
+                bgc, _ = nearest(self.bg_colour, uv[near] * self.sm)
                 col = sample_pixels(self.photo, uv[near])
                 like_bg = np.linalg.norm(col - bgc, axis=1) < BG_TOL
                 conf[near[like_bg]] = 0.0
