@@ -123,13 +123,6 @@ def rigid_features(model):
     return np.any([np.char.startswith(dominant.astype(str), b) for b in RIGID_BONES], axis=0)
 
 
-def head_vertices(model):
-    """Vertices whose dominant bone is the head (or the eyes)."""
-    names = np.array([n.split(".")[0] for n in model.joint_names])
-    dominant = names[np.asarray(model.weights).argmax(axis=1)].astype(str)
-    return (dominant == "head") | (dominant == "eye")
-
-
 def _stage(progress, lo, hi):
     if progress is None:
         return None

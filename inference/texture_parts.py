@@ -1,8 +1,8 @@
 """Body parts for texturing: which part (garment region) each surface vertex belongs to, which parts may touch
 without one hiding the other, and an axis per part along which the back fill takes its statistics.
 
-Parts follow the dominant bone of each vertex (Anny/MPFB2 bone names): ``head`` (head, eyes and neck: the back of
-the head and the neck are filled from the hair or skin at their sides), ``torso`` (spine, clavicles, shoulders,
+Parts (``body_parts.PARTS``) follow the dominant bone of each vertex (Anny/MPFB2 bone names): ``head`` (head, eyes
+and neck: the back of the head and the neck are filled from the hair or skin at their sides), ``torso`` (spine, clavicles, shoulders,
 pelvis: the shirt and the waistband), upper and lower arms, hands, upper and lower legs, feet, left and right.
 ``ADJACENT`` lists the parts that meet on the body (a joint between them): a surface point of one next to a pixel of
 an adjacent part is normal; next to a non-adjacent part in front of it (a hand on the chest, crossed arms, one thigh
@@ -11,17 +11,7 @@ over the other) it lies along an occlusion edge whose photo colour may belong to
 
 import numpy as np
 
-PARTS = ("head", "torso", "upperarm.L", "lowerarm.L", "hand.L", "upperarm.R", "lowerarm.R", "hand.R",
-         "upperleg.L", "lowerleg.L", "foot.L", "upperleg.R", "lowerleg.R", "foot.R")
-PART_INDEX = {p: i for i, p in enumerate(PARTS)}
-HEAD, TORSO = PART_INDEX["head"], PART_INDEX["torso"]
-
-# bone-name prefix → part stem (the side suffix .L/.R is kept from the bone)
-_BONE_PARTS = (("head", "head"), ("eye", "head"), ("neck", "head"),
-               ("spine", "torso"), ("clavicle", "torso"), ("shoulder", "torso"), ("pelvis", "torso"),
-               ("root", "torso"), ("upperarm", "upperarm"), ("lowerarm", "lowerarm"), ("wrist", "hand"),
-               ("finger", "hand"), ("metacarpal", "hand"), ("upperleg", "upperleg"), ("lowerleg", "lowerleg"),
-               ("foot", "foot"), ("toe", "foot"))
+from .body_parts import HEAD, PART_INDEX, PARTS, TORSO, bone_parts as _bone_parts_by_name
 
 ADJACENT = {("head", "torso")} | {pair for s in (".L", ".R") for pair in
                                   (("torso", "upperarm" + s), ("upperarm" + s, "lowerarm" + s),
@@ -29,22 +19,9 @@ ADJACENT = {("head", "torso")} | {pair for s in (".L", ".R") for pair in
                                    ("upperleg" + s, "lowerleg" + s), ("lowerleg" + s, "foot" + s))}
 
 
-def bone_parts(joint_names):
-    """(J,) part index of every bone (by its name)."""
-    out = np.full(len(joint_names), TORSO, dtype=np.int64)
-    for j, name in enumerate(joint_names):
-        stem = name.split(".")[0]
-        side = "." + name.split(".")[1] if "." in name else ""
-        for prefix, part in _BONE_PARTS:
-            if stem.startswith(prefix):
-                out[j] = PART_INDEX[part if part in ("head", "torso") else part + side]
-                break
-    return out
-
-
 def vertex_parts(weights, joint_names):
     """(V,) part of each vertex from its dense (V, J) skinning weights: the part of its dominant bone."""
-    return bone_parts(joint_names)[np.asarray(weights).argmax(axis=1)]
+    return _bone_parts_by_name(joint_names)[np.asarray(weights).argmax(axis=1)]
 
 
 def compatible():
