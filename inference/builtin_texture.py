@@ -35,7 +35,9 @@ from ..rigging.mesh import vertex_normals
 from ..texturing.bake import sample_pixels
 
 NORMAL_AGREE = 0.3   # the standalone sampler's fill comes from vertices whose normals agree this much
-HAIR_ROWS = 3        # the top of the head in the photo: this many pixels below the outline…
+HAIR_ROWS = 3        # the outline's colour in the photo: at least this many pixels inside it…
+INSIDE_FROM, INSIDE_TO = 0.0025, 0.006  # …read from this to this fraction of the person's height inside…
+BG_LIKE, BG_OUT = 0.08, 3  # …where not this close to the colour BG_OUT pixels outside the mask
 HAIR_REACH = 0.3     # …found this fraction of the fitted head's height above it at most
 OUTLINE_REACH = 0.4  # the head's outline at a height: at most this × the head's width beyond the fitted head
 
@@ -175,8 +177,9 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
 
 def top_of_head_colour(vis, photo, mask):
     """The photo's colour along the top of the head's outline: in each photo column over the middle of the fitted
-    head, the ``HAIR_ROWS`` person pixels from the second below the mask's top edge (hair, or a bald scalp; a camera at chest
-    height hardly sees the top of the head itself, only its outline). None when the head is not in view."""
+    head, the person pixels ``_inside_steps`` below the mask's top edge that do not look like the background (hair,
+    or a bald scalp; a camera at chest height hardly sees the top of the head itself, only its outline). None when the
+    head is not in view."""
     rows, cols = np.nonzero(vis.owner == texture_parts.HEAD)
     if len(rows) < 20:
         return None
@@ -190,18 +193,52 @@ def top_of_head_colour(vis, photo, mask):
         return None
     first = np.argmax(sub, axis=0)[has] + r0
     cc = np.arange(c0, c1)[has]
-    rr = (first[:, None] + 2 + np.arange(HAIR_ROWS)[None]).ravel()   # the edge row itself blends
-    cc = np.repeat(cc, HAIR_ROWS)
-    ok = rr < mask.shape[0]
-    ok[ok] = mask[rr[ok], cc[ok]]
-    return np.median(photo[rr[ok], cc[ok]], axis=0) if ok.sum() >= 5 else None
+    steps = _inside_steps(vis)
+    rr = (first[:, None] + steps[None]).ravel()
+    cc = np.repeat(cc, len(steps))
+    px = _person_colours(photo, mask, rr, cc)
+    return np.median(px, axis=0) if len(px) >= 5 else None
+
+
+def _inside_steps(vis):
+    """Pixel offsets inside the mask's edge at which the outline's colour is read: past the edge's blend (which
+    grows with the photo: a person mask upsampled from the model's 256² is soft), ``INSIDE_FROM`` to
+    ``INSIDE_TO`` of the person's height in, at least ``HAIR_ROWS`` pixels from the second."""
+    a = max(2, int(round(INSIDE_FROM * vis.height_px)))
+    b = max(a + HAIR_ROWS, int(round(INSIDE_TO * vis.height_px)))
+    return np.arange(a, b)
+
+
+def _person_colours(photo, mask, rr, cc):
+    """Colours of the photo pixels (rr, cc) that are inside the mask and do not look like the background
+    ``BG_OUT`` pixels outside its edge, straight out from them (the outline of a loose mask takes in background; a
+    soft mask's first outside pixels may still be the person)."""
+    ok = (rr >= 0) & (rr < mask.shape[0]) & (cc >= 0) & (cc < mask.shape[1])
+    rr, cc = rr[ok], cc[ok]
+    ok = mask[rr, cc]
+    rr, cc = rr[ok], cc[ok]
+    px = photo[rr, cc]
+    if not len(px):
+        return px
+    r0, c0 = max(rr.min() - 64, 0), max(cc.min() - 64, 0)
+    sub = mask[r0:rr.max() + 65, c0:cc.max() + 65]
+    if (~sub).any():
+        from scipy.ndimage import distance_transform_edt
+        _, (ri, ci) = distance_transform_edt(sub, return_indices=True)
+        orr, occ = ri[rr - r0, cc - c0] + r0, ci[rr - r0, cc - c0] + c0
+        d = np.stack([orr - rr, occ - cc], 1).astype(np.float64)
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        br = np.clip(np.round(orr + BG_OUT * d[:, 0]).astype(np.int64), 0, mask.shape[0] - 1)
+        bc = np.clip(np.round(occ + BG_OUT * d[:, 1]).astype(np.int64), 0, mask.shape[1] - 1)
+        px = px[np.linalg.norm(px - photo[br, bc], axis=1) >= BG_LIKE]
+    return px
 
 
 def head_outline_colours(vis, photo, mask, axes, s):
     """(B, 3) the photo's colour just inside the head's outline at the heights ``s`` (metres along the head's axis;
     NaN where the head is not at that height in the photo): on the photo row where the axis point projects, the
-    ``HAIR_ROWS`` person pixels from the second inside the mask's edges on both sides of the fitted head's pixels
-    (within ``OUTLINE_REACH`` × the head's width of them), median."""
+    person pixels ``_inside_steps`` inside the mask's edges on both sides of the fitted head's pixels (within
+    ``OUTLINE_REACH`` × the head's width of them) that do not look like the background, median."""
     out = np.full((len(s), 3), np.nan)
     a, b = axes[texture_parts.HEAD]
     d = (b - a) / np.linalg.norm(b - a)
@@ -230,9 +267,8 @@ def head_outline_colours(vis, photo, mask, axes, s):
                 n += 1
             if n >= reach:
                 continue
-            inner = j - step * (2 + np.arange(HAIR_ROWS))
-            inner = inner[(inner >= 0) & (inner < W)]
-            samples.append(photo[r, inner[row[inner]]])
+            inner = j - step * _inside_steps(vis)
+            samples.append(_person_colours(photo, mask, np.full(len(inner), r), inner))
         if samples:
             px = np.concatenate(samples)
             if len(px):

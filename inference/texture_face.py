@@ -16,7 +16,8 @@ and the neck still meet the rest of the head without a seam.
 
 The map is only used when it can be trusted: at least ``MIN_POINTS`` features usable (weight ≥ ``MIN_VISIBILITY``)
 whose head points the camera sees, and a correction under ``MAX_SHIFT`` of the face's size (larger ones mean the
-landmarks are not of a face the camera sees, e.g. a person seen from behind).
+landmarks are not of a face the camera sees, e.g. a person seen from behind; the face mesh, which confirms a face in
+its own crop, may move the head further than BlazePose's landmarks may).
 """
 
 from dataclasses import dataclass
@@ -44,7 +45,7 @@ FEATURES = (  # name, Anny vertices, BlazePose landmark, face mesh point
 )
 MIN_VISIBILITY = 0.5
 MIN_POINTS = 5
-MAX_SHIFT = 0.35         # largest correction, fraction of the face's size (eyes to mouth)
+MAX_SHIFT = {"face mesh": 0.8, "BlazePose": 0.35}  # largest correction, fraction of the face's size (eyes to mouth)
 ROT_PRIOR_PX = 20.0      # the head motion's priors: pixels of residual a radian of turn costs…
 SCALE_PRIOR_PX = 40.0    # …and a unit of log scale
 INNER, OUTER = 0.6, 1.0  # full correction inside INNER × the face's size from its centre, none beyond OUTER ×
@@ -147,7 +148,7 @@ class FaceWarp:
         self.numbers.update(face_shift=float(shift),
                             face_residual_px=float(np.sqrt(np.average(np.sum((mapped - Q) ** 2, 1), weights=w))),
                             face_error_before_px=float(np.sqrt(np.average(np.sum((P - Q) ** 2, 1), weights=w))))
-        if shift > MAX_SHIFT:
+        if shift > MAX_SHIFT.get(face.source, 0.35):
             return
         self.camera = camera
         self.centre = np.average(P, axis=0, weights=w)
