@@ -58,11 +58,14 @@ MIN_FRONT_WEIGHT = 1.0  # …from the run's own bands when they weigh this much,
 MATCAP_BINS = 8             # the photo's light, measured in bins of the normal's camera-frame (x, y)…
 MIN_SHADE_SAMPLES = 5       # …with at least this many samples; its factor stays between these:
 SHADE_MIN, SHADE_MAX = 0.3, 1.5
+SHADE_PRIOR = 30            # a bin's factor is pulled towards 1 as if this many samples said 1…
+SHADE_DEADBAND = 0.05       # …and factors within this of 1 are 1
 SMOOTH_BANDS = 5
 DECAY_M = 0.04      # metres over which the seen residual fades into the unseen area
 SEEN_CONF = 0.5     # vertices at least this confident count as seen
 FACE_AZ = 30.0      # the face's skin: the head's seen colours within this azimuth of the camera
 HAIR_FROM = 0.6     # hair may hang over the torso above this fraction of the shoulders' height on its axis
+HIPS_BELOW = 0.4    # the torso's hips (which may take the thighs' garment) lie below this fraction of it
 HANDS = (PART_INDEX["hand.L"], PART_INDEX["hand.R"])
 THIGHS = (PART_INDEX["upperleg.L"], PART_INDEX["upperleg.R"])
 
@@ -87,11 +90,12 @@ def weighted_median(groups, values, weights, n_groups):
     return out, total
 
 
-def _fill_bands(centres, out, valid, b, seen, colours, extra=()):
+def _fill_bands(centres, out, valid, b, seen, colours, extra=(), extra_below=np.inf):
     """Band values where valid; elsewhere the nearest valid band's (garments meet in steps, not blends), unless the
-    band's own seen colours are nearer to the valid band on its other side or to one of ``extra`` (the colours of
-    the garments of the parts it joins, e.g. the thighs' for the hips): the band then takes that — the front's
-    evidence only chooses among garments the sides show, so a print or an opening is never copied."""
+    band's own seen colours are nearer to the valid band on its other side or, below ``extra_below``, to one of
+    ``extra`` (the colours of the garments of the parts it joins, e.g. the thighs' for the hips): the band then takes
+    that — the front's evidence only chooses among garments the sides show, so a print or an opening is never
+    copied."""
     k = np.nonzero(valid)[0]
     res = out[k[np.argmin(np.abs(centres[:, None] - centres[k][None]), axis=1)]].copy()
     for j in np.nonzero(~valid)[0]:          # a loop over a part's bands (tens), not over vertices
@@ -102,7 +106,10 @@ def _fill_bands(centres, out, valid, b, seen, colours, extra=()):
         below, above = k[k < j], k[k > j]
         cands = [out[below[-1]]] if len(below) else []
         cands += [out[above[0]]] if len(above) else []
-        cands += [np.asarray(e, dtype=np.float64) for e in extra]
+        if centres[j] < extra_below:
+            cands += [np.asarray(e, dtype=np.float64) for e in extra]
+        if not cands:
+            continue
         res[j] = cands[int(np.argmin([np.linalg.norm(own - c) for c in cands]))]
     return res
 
@@ -167,8 +174,8 @@ def _luma(c):
 
 class Matcap:
     """The photo's light as a function of the surface's direction in the camera frame: the median brightness of
-    the seen garments against their front colour, in ``MATCAP_BINS``² bins of the normal's (x, y), holes filled
-    from the nearest bins. A point facing away is shaded as the same direction turned to face the camera
+    the seen garments against their front colour, in ``MATCAP_BINS``² bins of the normal's (x, y) (pulled towards 1
+    where few samples speak, ``SHADE_PRIOR``; within ``SHADE_DEADBAND`` of 1: 1), holes filled from the nearest bins. A point facing away is shaded as the same direction turned to face the camera
     (x mirrored): the back lit as a photo taken from behind under the same light would show it, so the rims meet
     it without a step and the middle of the back is as bright as the middle of the front."""
 
@@ -181,7 +188,10 @@ class Matcap:
         has = (cnt >= MIN_SHADE_SAMPLES).reshape(n, n)
         grid = np.ones((n, n))
         if has.any():
-            grid = np.where(has, med[:, 0].reshape(n, n), np.nan)
+            # towards 1 where few samples say otherwise, and no correction for a few per cent (a flat light stays flat)
+            shrunk = 1.0 + (med[:, 0] - 1.0) * cnt / (cnt + SHADE_PRIOR)
+            shrunk = np.where(np.abs(shrunk - 1.0) < SHADE_DEADBAND, 1.0, shrunk)
+            grid = np.where(has, shrunk.reshape(n, n), np.nan)
             _, (ri, ci) = distance_transform_edt(~has, return_indices=True)
             grid = uniform_filter(grid[ri, ci], size=3, mode="nearest")
         self.grid = np.clip(grid, SHADE_MIN, SHADE_MAX)
@@ -280,7 +290,8 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
                 out[ks] = med[r]
         centres = lo + (np.arange(nb) + 0.5) * BIN_M
         out = _fill_bands(centres, out, valid, b, seen[idx], colours[idx],
-                          [prof[q][1][0] for q in THIGHS if q in prof] if p == TORSO else [])
+                          [prof[q][1][0] for q in THIGHS if q in prof] if p == TORSO else [],
+                          HIPS_BELOW * levels["shoulders"] if p == TORSO and "shoulders" in levels else np.inf)
         if nb >= 3:
             out = median_filter(out, size=(min(SMOOTH_BANDS, nb | 1), 1), mode="nearest")
         # the garment's brightness against its front colour, for the light's shading (``Matcap``)

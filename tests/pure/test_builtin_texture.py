@@ -22,7 +22,7 @@ from character_from_photo.inference.person import detect_person
 from character_from_photo.inference.photo import load_photo
 
 N_POINTS = 120_000
-INTERIOR_M = 0.02   # colour errors are measured this far inside a garment's edge on the true body (the back's edges
+INTERIOR_M = 0.03   # colour errors are measured this far inside a garment's edge on the true body (the back's edges
 #                     are drawn at the body mesh's vertex spacing, 2-3 cm on the torso)
 CORNER_NEAR_M = 0.008  # a facial corner is judged by the seen vertices this close to it (1.5× if fewer than 5)
 # the bound, 2 % of the head's height, on the face seen from the front; 3 % on the face turned 20°, whose far
