@@ -154,6 +154,9 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
         arms = [texture_parts.PART_INDEX["upperarm.L"], texture_parts.PART_INDEX["upperarm.R"]]
         levels["shoulders"] = float(texture_parts.part_coordinates(rest_axes[arms, 0], np.full(2, texture_parts.TORSO),
                                                                    rest_axes)[0].mean())
+        legs = [texture_parts.PART_INDEX["upperleg.L"], texture_parts.PART_INDEX["upperleg.R"]]
+        levels["hips"] = float(texture_parts.part_coordinates(rest_axes[legs, 0], np.full(2, texture_parts.TORSO),
+                                                              rest_axes)[0].mean())
     if face is not None:   # the mouth's level on the head's axis (the head is rigid: same in both poses)
         mouth = np.asarray(face.mouth, dtype=bool)
         if mouth.any():

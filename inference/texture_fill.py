@@ -14,7 +14,9 @@ waistband, a sleeve's hem and the hairline stay at their heights), the *dominant
    that garment, weighted towards the middle of the front (``FRONT_FLOOR`` + cos azimuth): the garment as the front
    shows it, lit from the camera's side rather than at a grazing angle — as the back would be in a photo taken
    from behind — without the features that differ from it.
-A band without side colours of its own takes the nearest valid band's value along the axis, or, when its own seen
+A short run between two runs of one garment (a print that fills the photo's view of a chest whose sides the arms
+hide) is a front feature and takes the garment around it. A band without side colours of its own takes the nearest
+valid band's value along the axis, or, when its own seen
 colours are nearer to them, the valid band's on its other side or (the hips) the thighs' garment: the front's evidence
 only chooses among garments the sides show, so a print is never copied. A hand whose colour came out as a garment's
 of the body around it (the fitted hand lay on the sleeve or the trousers in the photo) takes the face's skin; the
@@ -66,6 +68,7 @@ SEEN_CONF = 0.5     # vertices at least this confident count as seen
 FACE_AZ = 30.0      # the face's skin: the head's seen colours within this azimuth of the camera
 HAIR_FROM = 0.6     # hair may hang over the torso above this fraction of the shoulders' height on its axis
 HIPS_BELOW = 0.4    # the torso's hips (which may take the thighs' garment) lie below this fraction of it
+INSERT_MAX_M = 0.15  # a run at most this long between two runs of one garment is a front feature (``_drop_inserts``)
 HANDS = (PART_INDEX["hand.L"], PART_INDEX["hand.R"])
 THIGHS = (PART_INDEX["upperleg.L"], PART_INDEX["upperleg.R"])
 
@@ -90,14 +93,41 @@ def weighted_median(groups, values, weights, n_groups):
     return out, total
 
 
-def _fill_bands(centres, out, valid, b, seen, colours, extra=(), extra_below=np.inf):
+def _drop_inserts(out, run, valid, top_open=False):
+    """In place: a short run (at most ``INSERT_MAX_M``) between two runs of one garment is a front feature that
+    fills the photo's view of those bands (a print across a chest whose sides the arms hide), not a garment of its
+    own: it takes the garment around it. A belt between a shirt and trousers, or a hem, is not between one garment.
+    ``top_open``: the last run, with only bands without statistics above it (the torso below the shoulders), counts
+    as between the run below and that run's garment continued upwards."""
+    nr = int(run.max()) + 1
+    for r in range(1, nr - 1 + bool(top_open)):
+        ks = np.nonzero(run == r)[0]
+        before, after = np.nonzero(run == r - 1)[0], np.nonzero(run == r + 1)[0]
+        if not len(ks) or not len(before) or (ks[-1] - ks[0] + 1) * BIN_M > INSERT_MAX_M:
+            continue
+        a = out[before[-1]]
+        c = out[after[0]] if len(after) else a
+        if same_garment(a[None], c[None])[0] and not same_garment(out[ks[0]][None], a[None])[0]:
+            out[ks] = 0.5 * (a + c)
+            run[ks] = -1
+            valid[ks] = False
+
+
+def _fill_bands(centres, out, valid, b, seen, colours, extra=(), extra_below=np.inf, joins=()):
     """Band values where valid; elsewhere the nearest valid band's (garments meet in steps, not blends), unless the
     band's own seen colours are nearer to the valid band on its other side or, below ``extra_below``, to one of
     ``extra`` (the colours of the garments of the parts it joins, e.g. the thighs' for the hips): the band then takes
     that — the front's evidence only chooses among garments the sides show, so a print or an opening is never
-    copied."""
+    copied. ``joins``: (colour, height) of the garments of parts that join this one there, which count as valid
+    bands for "nearest" (the hips, hidden behind a hand, meet the thighs' trousers at the hip joints)."""
     k = np.nonzero(valid)[0]
     res = out[k[np.argmin(np.abs(centres[:, None] - centres[k][None]), axis=1)]].copy()
+    # the garments of the parts it joins count as bands at the joints' heights (the hips meet the thighs' trousers)
+    for colour, level in joins:
+        if not np.isfinite(level):
+            continue
+        nearer = ~valid & (np.abs(centres - level) < np.min(np.abs(centres[:, None] - centres[k][None]), axis=1))
+        res[nearer] = colour
     for j in np.nonzero(~valid)[0]:          # a loop over a part's bands (tens), not over vertices
         mine = seen & (b == j)
         if mine.sum() < 3:
@@ -232,6 +262,9 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
         # the shoulders' level on the torso's axis (the upper arms' axes start at the shoulder joints)
         arms = [PARTS.index("upperarm.L"), PARTS.index("upperarm.R")]
         levels["shoulders"] = float(part_coordinates(axes[arms, 0], np.full(2, TORSO), axes)[0].mean())
+    if heights is None and "hips" not in levels:
+        legs = [PART_INDEX["upperleg.L"], PART_INDEX["upperleg.R"]]
+        levels["hips"] = float(part_coordinates(axes[legs, 0], np.full(2, TORSO), axes)[0].mean())
     head_levels = levels.get("mouth")
     # the face's skin: the head's seen colours facing the camera; hair that is not skin-coloured is not a garment of
     # the torso (long hair over the shoulders)
@@ -288,10 +321,12 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
                 out[ks] = weighted_median(np.zeros(len(allw), np.int64), allc, allw, 1)[0][0]
             elif tot[r] > 0:
                 out[ks] = med[r]
+        _drop_inserts(out, run, valid, top_open=p == TORSO)
         centres = lo + (np.arange(nb) + 0.5) * BIN_M
-        out = _fill_bands(centres, out, valid, b, seen[idx], colours[idx],
-                          [prof[q][1][0] for q in THIGHS if q in prof] if p == TORSO else [],
-                          HIPS_BELOW * levels["shoulders"] if p == TORSO and "shoulders" in levels else np.inf)
+        thighs = [prof[q][1][0] for q in THIGHS if q in prof] if p == TORSO else []
+        out = _fill_bands(centres, out, valid, b, seen[idx], colours[idx], thighs,
+                          HIPS_BELOW * levels["shoulders"] if p == TORSO and "shoulders" in levels else np.inf,
+                          [(np.mean(thighs, axis=0), levels.get("hips", np.nan))] if thighs else ())
         if nb >= 3:
             out = median_filter(out, size=(min(SMOOTH_BANDS, nb | 1), 1), mode="nearest")
         # the garment's brightness against its front colour, for the light's shading (``Matcap``)
