@@ -31,6 +31,8 @@ import numpy as np
 
 from ..errors import InputError, NoPersonError
 from . import blazepose as bp
+from .crops import box_downscale, paste_logits, sample_square
+from .framing import bbox, largest_component, mask_components, outside_parts, user_mask_problem
 from .photo import Photo, load_photo, mask_path_for
 from .quality import estimated_sentence
 
@@ -46,7 +48,6 @@ MAX_PASSES = 160  # bounds the search on photos without anyone in them
 LEVEL_RATIO = 0.6  # side of one search level / the previous one
 FINE_LEVEL_WINDOWS = 30  # a level with more windows than this looks for one person, not for everyone
 MIN_WINDOW_FRACTION = 1.0 / 7.0  # the finest search windows are at least this share of the frame's short side
-MASK_BAND_ROWS = 512  # rows of the full-resolution mask computed at once
 
 
 class PersonResult:
@@ -72,98 +73,6 @@ class PersonResult:
     def coco17(self):
         """The 17 COCO keypoints (nose, eyes, ears, shoulders, elbows, wrists, hips, knees, ankles)."""
         return self.landmarks2d[list(bp.COCO17_FROM_BLAZEPOSE)]
-
-
-# ---------------------------------------------------------------------------------------------- sampling
-
-
-def box_downscale(img, f):
-    """Average f×f blocks (the trailing partial block is dropped); no full-size temporary.
-
-    Rows are summed first (a reduction over contiguous rows, fast), then the columns of the result,
-    which is only 1/f of the image."""
-    if f <= 1:
-        return img
-    h, w = img.shape[0] // f, img.shape[1] // f
-    tail = img.shape[2:]
-    c = int(np.prod(tail)) if tail else 1
-    out = np.empty((h, w) + tail, np.float32)
-    band = max(1, (64 << 20) // max(1, img.shape[1] * c * 4 * f))  # output rows per band (~64 MB read)
-    for r0 in range(0, h, band):
-        r1 = min(h, r0 + band)
-        rows = img[r0 * f : r1 * f, : w * f].reshape(r1 - r0, f, w * f * c).sum(axis=1, dtype=np.float32)
-        out[r0:r1] = rows.reshape(r1 - r0, w, f, *tail).sum(axis=2, dtype=np.float32)
-    out *= 1.0 / (f * f)
-    return out
-
-
-def _axis_weights(q, n):
-    """Bilinear taps along one axis at index coordinates q in an axis of length n (zero outside)."""
-    j0 = np.floor(q).astype(np.int64)
-    t = (q - j0).astype(np.float32)
-    j1 = j0 + 1
-    w0 = (1.0 - t) * ((j0 >= 0) & (j0 < n))
-    w1 = t * ((j1 >= 0) & (j1 < n))
-    return np.clip(j0, 0, max(n - 1, 0)), np.clip(j1, 0, max(n - 1, 0)), w0.astype(np.float32), w1.astype(np.float32)
-
-
-def sample_square(img, cx, cy, side, out=bp.INPUT_SIZE):
-    """The out×out crop of the square (centre cx, cy; side) of img, zero outside the image.
-
-    Coordinates are continuous (pixel j spans [j, j+1)). Large squares are box-prefiltered by an
-    integer factor before the bilinear resample, so a big photo is not aliased."""
-    H, W = img.shape[:2]
-    x0, y0 = cx - side / 2.0, cy - side / 2.0
-    rx0, ry0 = max(int(np.floor(x0)) - 1, 0), max(int(np.floor(y0)) - 1, 0)
-    rx1, ry1 = min(int(np.ceil(x0 + side)) + 1, W), min(int(np.ceil(y0 + side)) + 1, H)
-    crop = np.zeros((out, out) + img.shape[2:], np.float32)
-    if rx1 <= rx0 or ry1 <= ry0:
-        return crop
-    k = max(1, int(side // out))  # box-prefilter so the region is out..2·out pixels
-    reg = box_downscale(img[ry0:ry1, rx0:rx1], k)
-    if reg.shape[0] == 0 or reg.shape[1] == 0:
-        return crop
-    centres = (np.arange(out, dtype=np.float64) + 0.5) * (side / out)
-    qy = (y0 + centres - ry0) / k - 0.5
-    qx = (x0 + centres - rx0) / k - 0.5
-    yj0, yj1, wy0, wy1 = _axis_weights(qy, reg.shape[0])
-    xj0, xj1, wx0, wx1 = _axis_weights(qx, reg.shape[1])
-    ext = (slice(None),) + (None,) * (reg.ndim - 1)
-    rows = reg[yj0] * wy0[ext] + reg[yj1] * wy1[ext]
-    ext2 = (None, slice(None)) + (None,) * (reg.ndim - 2)
-    return (rows[:, xj0] * wx0[ext2] + rows[:, xj1] * wx1[ext2]).astype(np.float32, copy=False)
-
-
-def paste_logits(logits, cx, cy, side, shape, out_mask=None, band=MASK_BAND_ROWS):
-    """Threshold (> 0) the crop's logit map resampled onto an image of ``shape`` (H, W): bool H×W.
-
-    Only the pixels inside the square are computed, band by band, so memory stays bounded. When the
-    square is over 4× the map's resolution, the bilinear map is evaluated on a grid of k×k photo
-    pixels (k = side // 1024) and repeated: the edge moves by under k/2 pixels."""
-    H, W = shape
-    mask = np.zeros((H, W), bool) if out_mask is None else out_mask
-    n = logits.shape[0]
-    x0, y0 = cx - side / 2.0, cy - side / 2.0
-    px0, py0 = max(int(np.floor(x0)), 0), max(int(np.floor(y0)), 0)
-    px1, py1 = min(int(np.ceil(x0 + side)), W), min(int(np.ceil(y0 + side)), H)
-    if px1 <= px0 or py1 <= py0:
-        return mask
-    k = max(1, int(side // (4 * n)))
-    xs = np.arange(px0, px1, k)
-    qx = (xs + 0.5 * k - x0) * (n / side) - 0.5
-    xj0, xj1, wx0, wx1 = _axis_weights(np.clip(qx, 0, n - 1), n)
-    cols = logits[:, xj0] * wx0 + logits[:, xj1] * wx1  # (n, columns)
-    band = max(k, band - band % k)
-    for b0 in range(py0, py1, band):
-        b1 = min(b0 + band, py1)
-        ys = np.arange(b0, b1, k)
-        qy = (ys + 0.5 * k - y0) * (n / side) - 0.5
-        yj0, yj1, wy0, wy1 = _axis_weights(np.clip(qy, 0, n - 1), n)
-        vals = (cols[yj0] * wy0[:, None] + cols[yj1] * wy1[:, None]) > 0
-        if k > 1:
-            vals = np.repeat(np.repeat(vals, k, axis=0)[: b1 - b0], k, axis=1)[:, : px1 - px0]
-        mask[b0:b1, px0:px1] = vals
-    return mask
 
 
 # ------------------------------------------------------------------------------------------------ search
@@ -201,8 +110,8 @@ class _Estimate:
 
     def seg_box(self):
         """Box (x0, y0, x1, y1, image pixels) of the largest region of the crop's segmentation, or None."""
-        m, _ = _largest_component(self.out.seg_logits > 0)
-        box = _bbox(m)
+        m, _ = largest_component(self.out.seg_logits > 0)
+        box = bbox(m)
         if box is None:
             return None
         cx, cy, side = self.roi
@@ -390,102 +299,6 @@ def _clip_box(box, w, h):
     return x0, y0, x1, y1
 
 
-def _largest_component(mask):
-    from scipy import ndimage
-
-    labels, n = ndimage.label(mask)
-    if n <= 1:
-        return mask, n
-    sizes = np.bincount(labels.ravel())[1:]
-    return labels == (int(np.argmax(sizes)) + 1), n
-
-
-def _bbox(mask):
-    rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask.any(axis=0))
-    if rows.size == 0:
-        return None
-    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
-
-
-def _mask_components(mask, min_frac=0.15):
-    """Number of connected regions in a user mask at least min_frac the size of the largest."""
-    from scipy import ndimage
-
-    small = mask[:: max(1, max(mask.shape) // 512), :: max(1, max(mask.shape) // 512)]
-    labels, n = ndimage.label(small)
-    if n <= 1:
-        return n
-    sizes = np.bincount(labels.ravel())[1:]
-    return int((sizes >= min_frac * sizes.max()).sum())
-
-
-# ------------------------------------------------------------------------------------- what the photo shows
-
-# (landmarks from the body outwards, phrases for "everything from that landmark on") per limb; a part counts as
-# outside when its landmarks lie beyond the frame by more than OUTSIDE_MARGIN of the person's height
-_LEG = ((("hip",), "leg"), (("knee",), "leg from the knee down"), (("ankle",), "leg below the knee"),
-        (("heel", "foot_index"), "foot"))
-_ARM = ((("shoulder",), "arm"), (("elbow",), "arm from the elbow down"), (("wrist",), "hand"))
-OUTSIDE_MARGIN = 0.01
-COVER_MIN = 0.6  # a user mask must hold this share of the person's clearly visible body landmarks
-_BODY_LANDMARKS = (0, 11, 12, 13, 14, 15, 16, 23, 24, 25, 26, 27, 28)
-
-
-def _outside(xy, size, margin):
-    W, H = size
-    return (xy[:, 0] < -margin) | (xy[:, 0] > W + margin) | (xy[:, 1] < -margin) | (xy[:, 1] > H + margin)
-
-
-def outside_parts(landmarks2d, size, height_px):
-    """Body parts beyond the frame (phrases like "the legs below the knees", "the left hand", "the head")."""
-    names = bp.LANDMARK_NAMES
-    out = _outside(np.asarray(landmarks2d, dtype=np.float64), size, OUTSIDE_MARGIN * max(height_px, 1.0))
-    cut = {}
-    for limb, chain in (("leg", _LEG), ("arm", _ARM)):
-        for side in ("left", "right"):
-            for words, phrase in chain:
-                ids = [i for i, n in enumerate(names) if n.startswith(side + "_") and any(w in n for w in words)]
-                # a foot counts as outside when its heel or its toes are (the last link of the chain)
-                if out[ids].all() or (words == ("heel", "foot_index") and out[ids].any()):
-                    cut[(limb, side)] = phrase
-                    break
-    parts = []
-    if out[[i for i, n in enumerate(names) if n in ("nose", "left_eye", "right_eye")]].all():
-        parts.append("the head")
-    for limb in ("leg", "arm"):
-        left, right = cut.get((limb, "left")), cut.get((limb, "right"))
-        if left and left == right:  # both sides alike: "the legs below the knees"
-            head, _, rest = left.partition(" ")
-            plural = {"leg": "legs", "arm": "arms", "foot": "feet", "hand": "hands"}[head]
-            rest = rest.replace("the knee", "the knees").replace("the elbow", "the elbows")
-            parts.append(f"the {plural} {rest}".strip())
-        else:
-            parts += [f"the {side} {cut[(limb, side)]}" for side in ("left", "right") if cut.get((limb, side))]
-    return parts
-
-
-def user_mask_problem(mask, landmarks2d, visibility, size):
-    """Why a mask from the photo's alpha or a mask file does not cover the person found, or None."""
-    from scipy import ndimage
-
-    xy = np.asarray(landmarks2d, dtype=np.float64)[list(_BODY_LANDMARKS)]
-    vis = np.asarray(visibility)[list(_BODY_LANDMARKS)]
-    keep = (vis >= 0.5) & ~_outside(xy, size, 0.0)
-    if keep.sum() < 4:
-        return None  # too little of the person is clearly seen to judge the mask
-    step = max(1, int(np.ceil(max(mask.shape) / 512)))
-    small = mask[::step, ::step]
-    # a landmark a little outside a tight mask (a wrist at the outline) still counts
-    grown = ndimage.binary_dilation(small, iterations=max(1, int(0.02 * max(small.shape))))
-    ij = np.clip((xy[keep][:, ::-1] / step).astype(np.int64), 0, np.array(small.shape) - 1)
-    inside = grown[ij[:, 0], ij[:, 1]]
-    if inside.mean() >= COVER_MIN:
-        return None
-    return f"it does not cover the person found (only {int(inside.sum())} of {int(keep.sum())} clearly visible body " \
-           "landmarks fall inside it)"
-
-
 # ----------------------------------------------------------------------------------------------- public
 
 
@@ -511,10 +324,10 @@ def detect_person(photo, progress=None, model=None, threads=None):
 
     people = _find_people(model, work, progress, fine=rgb, f=f)
     if user_mask is not None:
-        n_people = _mask_components(user_mask)
+        n_people = mask_components(user_mask)
         if not people:
             # the user's mask says where the person is: search a square around it
-            bx = _bbox(_largest_component(user_mask[::f, ::f])[0])
+            bx = bbox(largest_component(user_mask[::f, ::f])[0])
             if bx is not None:
                 cx, cy = (bx[0] + bx[2]) / 2.0, (bx[1] + bx[3]) / 2.0
                 side = 1.2 * max(bx[2] - bx[0], bx[3] - bx[1])
@@ -565,9 +378,9 @@ def detect_person(photo, progress=None, model=None, threads=None):
         mask_source = photo.mask_source
     else:
         mask = paste_logits(est.out.seg_logits, *est.roi, (H, W))
-        mask, _ = _largest_component(mask)
+        mask, _ = largest_component(mask)
         mask_source = "blazepose"
-    box = _bbox(mask)
+    box = bbox(mask)
     if box is None:
         raise NoPersonError(f"No person found in {name}: the person mask is empty.")
     height = box[3] - box[1]

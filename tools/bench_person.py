@@ -49,7 +49,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     _package()
     from character_from_photo.inference import blazepose as bp
-    from character_from_photo.inference import person
+    from character_from_photo.inference import crops, person
     from character_from_photo.inference.photo import load_photo
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -80,7 +80,7 @@ def main(argv=None):
         load_photo(path)
         load_t = time.perf_counter() - t
 
-    crop = person.sample_square(photo.rgb, *res.roi)
+    crop = crops.sample_square(photo.rgb, *res.roi)
     model(crop)
     t = time.perf_counter()
     for _ in range(5):

@@ -12,7 +12,7 @@ pytest.importorskip("tflite_runtime")  # the TFLite interpreter: Python 3.11 tie
 
 from blazepose_reference import TFLiteBlazePose, reference_tflite  # noqa: E402
 from character_from_photo.inference import blazepose as bp  # noqa: E402
-from character_from_photo.inference import person  # noqa: E402
+from character_from_photo.inference import crops, person  # noqa: E402
 
 from photo_fixture import rendered_photos  # noqa: F401  (session fixture: tests/fixtures/photo_fixture.py)
 
@@ -82,7 +82,7 @@ def test_onnx_matches_tflite_on_rendered_photos(models, rendered_photos):  # noq
     for item in rendered_photos:
         ph = load_photo(str(item["photo"]))
         res = person.detect_person(ph)
-        crop = person.sample_square(ph.rgb, *res.roi)
+        crop = crops.sample_square(ph.rgb, *res.roi)
         err, iou, union, world, flag = _compare(onnx_model, ref, crop)
         assert union > 1000, "the crop should hold the person"
         assert err <= LANDMARK_TOL_PX, f"{item['photo']}: landmarks differ by {err:.4f} px"
