@@ -12,21 +12,12 @@ import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
+from .build import evaluated_vertices
+
 
 def _bbox_world(objs):
-    pts = []
     deps = bpy.context.evaluated_depsgraph_get()
-    for ob in objs:
-        if ob.type != "MESH":
-            continue
-        ev = ob.evaluated_get(deps)
-        mesh = ev.to_mesh()
-        co = np.empty(len(mesh.vertices) * 3)
-        mesh.vertices.foreach_get("co", co)
-        ev.to_mesh_clear()
-        co = co.reshape(-1, 3)
-        M = np.array(ob.matrix_world)
-        pts.append(co @ M[:3, :3].T + M[:3, 3])
+    pts = [evaluated_vertices(ob, deps) for ob in objs if ob.type == "MESH"]
     if not pts:
         return np.zeros(3), np.ones(3)
     pts = np.concatenate(pts)

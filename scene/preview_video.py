@@ -29,6 +29,7 @@ import numpy as np
 from mathutils import Matrix, Vector
 
 from ..errors import InputError
+from .build import evaluated_vertices
 
 PHOTO_POSE = "Photo Pose"    # the single-frame track scene/build.py adds; not a clip
 ENGINES = ("WORKBENCH", "EEVEE", "CYCLES")
@@ -265,16 +266,7 @@ def _setup_scene(scene, engine, resolution, fps, added):
 
 
 def _bbox(mesh_obj, depsgraph):
-    ev = mesh_obj.evaluated_get(depsgraph)
-    me = ev.to_mesh()
-    try:
-        co = np.empty(len(me.vertices) * 3, np.float64)
-        me.vertices.foreach_get("co", co)
-    finally:
-        ev.to_mesh_clear()
-    co = co.reshape(-1, 3)
-    M = np.array(ev.matrix_world)
-    co = co @ M[:3, :3].T + M[:3, 3]
+    co = evaluated_vertices(mesh_obj, depsgraph)
     return co.min(axis=0), co.max(axis=0)
 
 
