@@ -41,6 +41,7 @@ MIN_GAP_PX = 3           # narrower gaps say nothing (legs together)
 HEM_NARROWING = 0.92     # below the knees, an outline this much narrower than above it is past the hem
 DEPTH_RATIO = 0.6        # depth growth per unit of lateral growth beyond the legs
 DEPTH_MARGIN = 0.01      # metres of ease in front of and behind the legs
+ENVELOPE_M = 0.03        # metres of photo rows over which the legs' per-row extremes are taken
 ROWS = 12                # at least this many rings…
 ROW_SPACING_M = 0.02     # …and at most this far apart
 SEGMENTS = 72
@@ -249,6 +250,12 @@ def build_garment(found, body_verts, vparts, camera):
     if not have.any():
         return None
     dmin, dmax, umin, umax = (np.interp(ys, ys[have], x[have]) for x in (dmin, dmax, umin, umax))
+    # a row's extremes depend on which vertices happen to fall in it (they are 2-3 cm apart): take them over a
+    # window of that size, so the legs' depth and width are an envelope, not a ripple the rings would copy
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+    env = 2 * max(1, int(round(0.5 * ENVELOPE_M * f / max(float(np.median(dmin)), 1e-3)))) + 1
+    dmin, umin = (minimum_filter1d(x, env, mode="nearest") for x in (dmin, umin))
+    dmax, umax = (maximum_filter1d(x, env, mode="nearest") for x in (dmax, umax))
     w = max(2, len(ys) // 20)
     zc = _smooth(0.5 * (dmin + dmax), w)
     rz = _smooth(0.5 * (dmax - dmin), w) + DEPTH_MARGIN

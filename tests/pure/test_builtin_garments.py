@@ -12,7 +12,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from builtin_eval import aligned_chamfer, gt_in_camera_frame, polygon_silhouette
-from character_from_photo.inference import raster
+from character_from_photo.inference import garment, raster
 from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
 from character_from_photo.inference.person import detect_person
 from character_from_photo.inference.photo import load_photo
@@ -106,3 +106,17 @@ def test_walking_stretches_no_garment_edge_more_than_three_times(recs):
             length = np.linalg.norm(posed[edges[:, 0]] - posed[edges[:, 1]], axis=1)
             worst = max(worst, float((length / rest_len).max()))
         assert worst <= 3.0, f"{name}: a garment edge stretches {worst:.2f}× while walking"
+
+
+def test_the_garment_hangs_smoothly_without_ring_ripples(recs):
+    """The rings' depth, from a tenth of the way down to four fifths (below the waist tuck, above the hem), changes
+    smoothly from ring to ring: the true cloth is a smooth flare, and a ripple at the rings' spacing (the legs'
+    per-row depth read from whichever vertices fall in each photo row) shades as horizontal ridges in Blender."""
+    for name in LOOSE:
+        _, rec = recs[name]
+        rings = rec.garment.verts.reshape(-1, garment.SEGMENTS, 3)
+        depth = np.ptp(rings[..., 2], axis=1) / 2
+        n = len(depth)
+        a, b = int(0.1 * n) + 1, int(0.8 * n)
+        ripple = np.abs(depth[a - 1:b - 1] - 2 * depth[a:b] + depth[a + 1:b + 1]).max()
+        assert ripple <= 0.015, f"{name}: the garment's depth ripples by {100 * ripple:.2f} cm from ring to ring"
