@@ -109,14 +109,17 @@ def test_walking_stretches_no_garment_edge_more_than_three_times(recs):
 
 
 def test_the_garment_hangs_smoothly_without_ring_ripples(recs):
-    """The rings' depth, from a tenth of the way down to four fifths (below the waist tuck, above the hem), changes
-    smoothly from ring to ring: the true cloth is a smooth flare, and a ripple at the rings' spacing (the legs'
-    per-row depth read from whichever vertices fall in each photo row) shades as horizontal ridges in Blender."""
+    """The rings' depth changes smoothly from ring to ring between a tenth of the way down (below the waist, which is
+    tucked in on purpose) and four fifths (above the hem): the true cloth is a smooth flare, and a ripple at the
+    rings' spacing (the legs' per-row depth read from whichever vertices fall in each photo row) shades as horizontal
+    ridges in Blender."""
     for name in LOOSE:
         _, rec = recs[name]
         rings = rec.garment.verts.reshape(-1, garment.SEGMENTS, 3)
+        t = rec.garment.t.reshape(-1, garment.SEGMENTS)[:, 0]   # 0 at the waist, 1 at the hem
         depth = np.ptp(rings[..., 2], axis=1) / 2
-        n = len(depth)
-        a, b = int(0.1 * n) + 1, int(0.8 * n)
-        ripple = np.abs(depth[a - 1:b - 1] - 2 * depth[a:b] + depth[a + 1:b + 1]).max()
+        second = np.abs(depth[:-2] - 2 * depth[1:-1] + depth[2:])   # centred on rings 1 … n-2
+        inside = (t[:-2] >= 0.1) & (t[2:] <= 0.8)
+        assert inside.sum() >= 5, f"{name}: only {inside.sum()} rings between the waist and the hem"
+        ripple = second[inside].max()
         assert ripple <= 0.015, f"{name}: the garment's depth ripples by {100 * ripple:.2f} cm from ring to ring"
