@@ -12,7 +12,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from builtin_eval import aligned_chamfer, gt_in_camera_frame, polygon_silhouette
-from character_from_photo.inference import raster
+from character_from_photo.inference import garment, raster
 from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
 from character_from_photo.inference.person import detect_person
 from character_from_photo.inference.photo import load_photo
@@ -106,3 +106,20 @@ def test_walking_stretches_no_garment_edge_more_than_three_times(recs):
             length = np.linalg.norm(posed[edges[:, 0]] - posed[edges[:, 1]], axis=1)
             worst = max(worst, float((length / rest_len).max()))
         assert worst <= 3.0, f"{name}: a garment edge stretches {worst:.2f}× while walking"
+
+
+def test_the_garment_hangs_smoothly_without_ring_ripples(recs):
+    """The rings' depth changes smoothly from ring to ring between a tenth of the way down (below the waist, which is
+    tucked in on purpose) and four fifths (above the hem): the true cloth is a smooth flare, and a ripple at the
+    rings' spacing (the legs' per-row depth read from whichever vertices fall in each photo row) shades as horizontal
+    ridges in Blender."""
+    for name in LOOSE:
+        _, rec = recs[name]
+        rings = rec.garment.verts.reshape(-1, garment.SEGMENTS, 3)
+        t = rec.garment.t.reshape(-1, garment.SEGMENTS)[:, 0]   # 0 at the waist, 1 at the hem
+        depth = np.ptp(rings[..., 2], axis=1) / 2
+        second = np.abs(depth[:-2] - 2 * depth[1:-1] + depth[2:])   # centred on rings 1 … n-2
+        inside = (t[:-2] >= 0.1) & (t[2:] <= 0.8)
+        assert inside.sum() >= 5, f"{name}: only {inside.sum()} rings between the waist and the hem"
+        ripple = second[inside].max()
+        assert ripple <= 0.015, f"{name}: the garment's depth ripples by {100 * ripple:.2f} cm from ring to ring"
