@@ -98,8 +98,8 @@ class BuiltinReconstruction:
     @property
     def texture_sampler(self):
         """``sampler(positions, normals, face_index) -> (N, 4)`` for ``texturing.texture_character``: the photo's
-        colour and its confidence, baked over the character's vertex colours (``builtin_texture``)."""
-        return None if self.texture is None else self.texture.photo_sampler
+        colour and its confidence, baked over the fill per texel (``builtin_texture``)."""
+        return None if self.texture is None else self.texture.bake_sampler
 
     @property
     def texture_sampler_verts(self):

@@ -30,6 +30,7 @@ import numpy as np
 from .camera import project
 from . import face_mesh, texture_face, texture_fill, texture_parts
 from .texture_light import LightDamping
+from .texture_texels import TexelFill
 from .texture_visibility import Visibility, nearest
 from ..rigging.mesh import vertex_normals
 from ..texturing.bake import sample_pixels
@@ -57,6 +58,22 @@ class SurfaceTexture:
     _warp: object = None
     _light: object = None
     _tree: object = None
+    _texels: TexelFill = None
+
+    def texel_fill(self, character, decimated):
+        """For the bake (``texturing.texture_character``): the colours under the photo per texel of ``decimated``
+        (a decimated copy of ``character``, whose vertices are this surface's), the fill's steps sharp between
+        vertices (``texture_texels``); None where the character is not this surface."""
+        if self._texels is None or len(character.rest_verts) != len(self._texels.parts):
+            return None
+        return self._texels.on(character.rest_verts, character.faces, decimated.rest_verts, decimated.faces,
+                               decimated.vertex_colors)
+
+    @property
+    def bake_sampler(self):
+        """The sampler for ``texturing.texture_character``: the photo's colour and confidence (``photo_sampler``)
+        over the fill per texel (``texel_fill``)."""
+        return _BakeSampler(self)
 
     def photo_colours(self, points, uv):
         """The photo's colours for surface points ``points`` (N, 3, camera frame) projecting to ``uv`` (N, 2): the
@@ -104,6 +121,17 @@ class SurfaceTexture:
         pc = self.photo_sampler(positions, normals)
         c = pc[:, 3:]
         return np.clip(c * pc[:, :3] + (1 - c) * fill, 0.0, 1.0)
+
+
+class _BakeSampler:
+    def __init__(self, texture):
+        self.texture = texture
+
+    def __call__(self, positions, normals, face_index=None):
+        return self.texture.photo_sampler(positions, normals, face_index)
+
+    def under(self, character, decimated):
+        return self.texture.texel_fill(character, decimated)
 
 
 def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None, body=None, face=None,
@@ -163,11 +191,12 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
             s, _, _ = texture_parts.part_coordinates(face.head_points[mouth], np.full(int(mouth.sum()),
                                                                                    texture_parts.HEAD), axes)
             levels["mouth"] = float(s.mean())
-    fill, _ = texture_fill.fill_colours(verts, faces, parts, axes, colours, conf, normals, heights, levels,
-                                        hair=top_of_head_colour(vis, photo, mask),
-                                        head_outline=lambda s: head_outline_colours(vis, photo, mask, axes, s))
+    fill, (_, bands, heights, shade) = texture_fill.fill_colours(
+        verts, faces, parts, axes, colours, conf, normals, heights, levels, hair=top_of_head_colour(vis, photo, mask),
+        head_outline=lambda s: head_outline_colours(vis, photo, mask, axes, s))
     c = conf[:, None]
     tex.vertex_colors = np.clip(c * colours + (1 - c) * fill, 0.0, 1.0)
+    tex._texels = TexelFill(parts, heights, shade, tex.vertex_colors, bands)
     tex.seen = seen
     tex.fill = fill
     tex.numbers = {"seen_fraction": float(seen.mean()),

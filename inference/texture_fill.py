@@ -25,8 +25,10 @@ long hair over the shoulders is not the shirt. The photo's light (the
 garments' seen brightness against their front colour by surface direction, ``Matcap``) then shades the dominant
 colour, facing-away points as if turned to the camera: a statistic of the front, not a copy of it.
 The bands are then smoothed along the axis (a running median over ``SMOOTH_BANDS``, which keeps steps such as a
-hem). A part the photo does not show at all takes its left/right counterpart's profile, else the median of
-everything seen.
+hem). A point's dominant colour runs linearly between the band centres of one garment and steps at the band edge
+between two (``Bands``; looked up per texel too, ``texture_texels``, so the step stays sharp between vertices). A
+part the photo does not show at all takes its left/right counterpart's profile, else the median of everything
+seen.
 
 The head's side colours come from the photo's outline of the head at each band's height (just inside the person
 mask, beside the fitted head), not from its vertices: the photo shows a head's sides as its outline (hair framing a
@@ -61,7 +63,7 @@ MATCAP_BINS = 8             # the photo's light, measured in bins of the normal'
 MIN_SHADE_SAMPLES = 5       # …with at least this many samples; its factor stays between these:
 SHADE_MIN, SHADE_MAX = 0.3, 1.5
 SHADE_PRIOR = 30            # a bin's factor is pulled towards 1 as if this many samples said 1…
-SHADE_DEADBAND = 0.05       # …and factors within this of 1 are 1
+SHADE_DEADBAND = 0.05       # …and factors move this much towards 1 (within it: 1)
 SMOOTH_BANDS = 5
 DECAY_M = 0.04      # metres over which the seen residual fades into the unseen area
 SEEN_CONF = 0.5     # vertices at least this confident count as seen
@@ -205,7 +207,8 @@ def _luma(c):
 class Matcap:
     """The photo's light as a function of the surface's direction in the camera frame: the median brightness of
     the seen garments against their front colour, in ``MATCAP_BINS``² bins of the normal's (x, y) (pulled towards 1
-    where few samples speak, ``SHADE_PRIOR``; within ``SHADE_DEADBAND`` of 1: 1), holes filled from the nearest bins. A point facing away is shaded as the same direction turned to face the camera
+    where few samples speak, ``SHADE_PRIOR``), holes filled from the nearest bins, smoothed, then moved
+    ``SHADE_DEADBAND`` towards 1 (within it: 1). A point facing away is shaded as the same direction turned to face the camera
     (x mirrored): the back lit as a photo taken from behind under the same light would show it, so the rims meet
     it without a step and the middle of the back is as bright as the middle of the front."""
 
@@ -218,12 +221,14 @@ class Matcap:
         has = (cnt >= MIN_SHADE_SAMPLES).reshape(n, n)
         grid = np.ones((n, n))
         if has.any():
-            # towards 1 where few samples say otherwise, and no correction for a few per cent (a flat light stays flat)
+            # towards 1 where few samples say otherwise
             shrunk = 1.0 + (med[:, 0] - 1.0) * cnt / (cnt + SHADE_PRIOR)
-            shrunk = np.where(np.abs(shrunk - 1.0) < SHADE_DEADBAND, 1.0, shrunk)
             grid = np.where(has, shrunk.reshape(n, n), np.nan)
             _, (ri, ci) = distance_transform_edt(~has, return_indices=True)
-            grid = uniform_filter(grid[ri, ci], size=3, mode="nearest")
+            grid = uniform_filter(grid[ri, ci], size=3, mode="nearest") - 1.0
+            # and no correction for a few per cent, after the smoothing (which would spread one bin's few per cent
+            # over its neighbours): a flat light stays flat, a real one loses the deadband without a step
+            grid = 1.0 + np.sign(grid) * np.maximum(np.abs(grid) - SHADE_DEADBAND, 0.0)
         self.grid = np.clip(grid, SHADE_MIN, SHADE_MAX)
 
     @staticmethod
@@ -247,7 +252,8 @@ class Matcap:
 def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, levels=None, hair=None,
                      head_outline=None):
     """(V, 3) dominant colour of each vertex's part at its height along the part's axis, shaded by the photo's
-    light (``Matcap``; see the module docstring). ``heights``: each vertex's position along its part's axis
+    light (``Matcap``; see the module docstring); with the ``Bands`` it looks up, the heights (V,) and the shading
+    factors (V,). ``heights``: each vertex's position along its part's axis
     (metres; default: measured in the photo pose; the caller may measure them in the rest pose, where a waistband is
     level); ``levels``: on the same axes, "shoulders" (the torso's, default from the arms' axes in the photo pose)
     and "mouth" (the head's), and ``hair``: the colour at the top of the head, for the hair rule (not applied
@@ -345,23 +351,42 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
             if len(others) and same_garment(np.repeat(out, len(others), 0), np.tile(others, (len(out), 1))).any():
                 out[:] = skin
         prof[p] = (centres, out)
-    mirror = mirror_part()
-    fallback = np.median(colours[seen], axis=0) if seen.any() else np.full(3, 0.5)
-    dom = np.empty((len(verts), 3))
-    for p in range(len(PARTS)):
-        idx = np.nonzero(parts == p)[0]
-        if not len(idx):
-            continue
-        src = prof.get(p) or prof.get(int(mirror[p]))
-        if src is None:
-            dom[idx] = fallback
-            continue
-        centres, vals = src
-        k = np.clip(np.round((s[idx] - centres[0]) / BIN_M).astype(np.int64), 0, len(centres) - 1)
-        dom[idx] = vals[k]                    # each vertex takes its band's colour: a hem stays a step
-    if lit:
-        dom *= Matcap(normals[np.concatenate(lit)], np.concatenate(ratios))(normals)[:, None]
-    return dom
+    bands = Bands(prof, np.median(colours[seen], axis=0) if seen.any() else np.full(3, 0.5))
+    shade = Matcap(normals[np.concatenate(lit)], np.concatenate(ratios))(normals) if lit else np.ones(len(verts))
+    return bands(parts, s) * shade[:, None], bands, s, shade
+
+
+class Bands:
+    """The parts' dominant colours by height (before the light's shading): ``bands(parts, s)`` at heights ``s``
+    (metres along each point's part's axis, as the fill measured them) runs linearly between the band centres of one
+    garment (``same_garment``: a garment's shading or colour drifting down a leg stays a gradient), and steps at the
+    band edge between two garments, so a hem or a waistband stays sharp wherever it is looked up (a vertex, or a
+    texel between vertices). A part without bands takes its left/right counterpart's, else ``fallback``."""
+
+    def __init__(self, profiles, fallback):
+        self.profiles = profiles          # part -> (band centres (B,), colours (B, 3))
+        self.fallback = np.asarray(fallback, dtype=np.float64)
+
+    def __call__(self, parts, s):
+        parts = np.asarray(parts, dtype=np.int64)
+        s = np.asarray(s, dtype=np.float64)
+        mirror = mirror_part()
+        out = np.empty((len(parts), 3))
+        for p in np.unique(parts):             # a loop over parts (≤ 16)
+            idx = np.nonzero(parts == p)[0]
+            src = self.profiles.get(int(p)) or self.profiles.get(int(mirror[p]))
+            if src is None:
+                out[idx] = self.fallback
+                continue
+            centres, vals = src
+            t = np.clip((s[idx] - centres[0]) / BIN_M, 0.0, len(centres) - 1.0)
+            k0 = np.minimum(np.floor(t).astype(np.int64), len(centres) - 1)
+            k1 = np.minimum(k0 + 1, len(centres) - 1)
+            f = (t - k0)[:, None]
+            a, b = vals[k0], vals[k1]
+            one = same_garment(a, b)[:, None]
+            out[idx] = np.where(one, (1.0 - f) * a + f * b, np.where(f < 0.5, a, b))
+        return out
 
 
 def part_laplacian(verts, faces, parts):
@@ -401,13 +426,14 @@ def fade_residual(L, known, residual, decay=DECAY_M):
 
 def fill_colours(verts, faces, parts, axes, colours, conf, normals, heights=None, levels=None, hair=None,
                  head_outline=None):
-    """(V, 3) fill colours and (V, 3) dominant colours: the fill is the seen colour where seen, elsewhere the part's
-    dominant colour plus the faded residual of the seen colours around. ``colours`` are the photo's colours at the
-    vertices (valid where ``conf`` > 0)."""
+    """(V, 3) fill colours and the ``dominant_colours`` (dominant colour (V, 3), ``Bands``, heights, shading):
+    the fill is the seen colour where seen, elsewhere the part's dominant colour plus the faded residual of the seen
+    colours around. ``colours`` are the photo's colours at the vertices (valid where ``conf`` > 0)."""
     verts = np.asarray(verts, dtype=np.float64)
     parts = np.asarray(parts, dtype=np.int64)
     seen = conf >= SEEN_CONF
-    dom = dominant_colours(verts, parts, axes, colours, seen, normals, heights, levels, hair, head_outline)
+    dominant = dominant_colours(verts, parts, axes, colours, seen, normals, heights, levels, hair, head_outline)
+    dom = dominant[0]
     L = part_laplacian(verts, faces, parts)
     # only the garment's own variation (light, folds) fades into the unseen: a print, a dot or a strap at the rim is
     # not the garment's colour and carries nothing
@@ -416,4 +442,4 @@ def fill_colours(verts, faces, parts, axes, colours, conf, normals, heights=None
     res = fade_residual(L, seen, res)
     fill = np.clip(dom + res, 0.0, 1.0)
     fill[seen] = colours[seen]
-    return fill, dom
+    return fill, dominant

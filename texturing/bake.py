@@ -331,7 +331,8 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
 
     The sampler returns sRGB colours in [0, 1], (N, 3), or (N, 4) with a fourth channel: the image's alpha, or, when
     ``under`` (per-vertex (V, 3) sRGB colours of the mesh) is given, the weight of the sampled colour over those
-    vertex colours interpolated at the texel (in linear light; the image is then opaque). It is called in chunks of
+    vertex colours interpolated at the texel (in linear light; the image is then opaque) — or over the colours
+    ``under(face_index, bary) -> (N, 3)`` sRGB gives per texel, when ``under`` is a function. It is called in chunks of
     at most ``chunk`` texels; positions and normals are barycentric on the mesh (normals from the vertex
     normals, renormalised). ``verts`` may be any placement of the same topology — e.g. the mesh posed as
     in the photo, so the sampler can project positions straight into the photo — the UVs only depend on
@@ -343,11 +344,17 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
     layout = _layout(loop_uvs, size, progress, texels)
     chunk = max(int(chunk), 1)
     under_lin = None
-    if under is not None:
+    if callable(under):
+        under_at = under
+    elif under is not None:
         col = np.asarray(under, dtype=np.float64)
         if col.ndim != 2 or col.shape[1] < 3 or len(col) != len(verts):
             raise InputError(f"Vertex colours under the sampler must be (V, 3) for the mesh, got {col.shape}.")
         under_lin = srgb_to_linear(np.clip(col[:, :3], 0.0, 1.0))
+
+        def under_at(face, bary):
+            corner = faces[face]
+            return sum(bary[:, k:k + 1] * under_lin[corner[:, k]] for k in range(3))
 
     def sample(idx, face, bary):
         lin, alpha = np.empty((len(idx), 3), np.float32), None
@@ -357,10 +364,11 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
             if out.ndim != 2 or out.shape[0] != len(pos) or out.shape[1] not in (3, 4):
                 raise InputError(f"The colour sampler returned {out.shape}; expected (N, 3) or (N, 4).")
             lin[s:s + chunk] = srgb_to_linear(np.clip(out[:, :3], 0.0, 1.0))
-            if out.shape[1] == 4 and under_lin is not None:   # the sampled colour's weight over the vertex colours
-                corner = faces[face[s:s + chunk]]
+            if out.shape[1] == 4 and under is not None:   # the sampled colour's weight over the colours under it
                 b = bary[s:s + chunk].astype(np.float64)
-                base = sum(b[:, k:k + 1] * under_lin[corner[:, k]] for k in range(3))
+                base = under_at(face[s:s + chunk], b)
+                if under_lin is None:
+                    base = srgb_to_linear(np.clip(np.asarray(base, dtype=np.float64), 0.0, 1.0))
                 w = np.clip(out[:, 3:4], 0.0, 1.0)
                 lin[s:s + chunk] = w * lin[s:s + chunk] + (1.0 - w) * base
             elif out.shape[1] == 4:

@@ -15,7 +15,9 @@ def texture_character(character, texture_size=2048, target_faces=40000, sampler=
     Colours come from ``sampler(positions, normals, face_index) -> (N, 3|4) sRGB`` when given (positions on
     ``sampler_verts(decimated_character)`` if that is given, e.g. the mesh posed as in the photo, else on the
     rest mesh; a fourth channel is the sampled colour's weight over the decimated character's vertex colours,
-    which decimation carried over from the closest point in the rest pose), otherwise from the character's
+    which decimation carried over from the closest point in the rest pose — or, for a sampler with an
+    ``under(character, decimated)`` method, over the per-texel colours ``under(face_index, bary) -> (N, 3)`` it
+    returns, e.g. a fill whose steps stay sharp between vertices), otherwise from the character's
     ``vertex_colors``. Vertex colours are kept on the record.
     """
     def sub(lo, hi):
@@ -31,7 +33,7 @@ def texture_character(character, texture_size=2048, target_faces=40000, sampler=
     if sampler is not None:
         verts = ch.rest_verts if sampler_verts is None else sampler_verts(ch)
         res = bake.bake_sampler(atlas.loop_uvs, ch.faces, verts, sampler, size=texture_size,
-                                progress=sub(0.5, 1.0), under=ch.vertex_colors)
+                                progress=sub(0.5, 1.0), under=_under(sampler, character, ch))
     else:
         res = bake.bake_vertex_colors(atlas.loop_uvs, ch.faces, ch.vertex_colors, size=texture_size,
                                       progress=sub(0.5, 1.0))
@@ -40,3 +42,11 @@ def texture_character(character, texture_size=2048, target_faces=40000, sampler=
                        "coverage": float(res.coverage.mean()), "gutter_px": gutter_px,
                        "chart_separation_px": float(atlas.chart_separation_px)}
     return replace(ch, loop_uvs=atlas.loop_uvs, texture=res.image, metadata=meta)
+
+
+def _under(sampler, character, decimated):
+    """What the bake puts under the sampler's colours: the sampler's own per-texel colours where it offers them
+    (``under``), else the decimated character's vertex colours."""
+    own = getattr(sampler, "under", None)
+    texels = own(character, decimated) if own is not None else None
+    return decimated.vertex_colors if texels is None else texels
