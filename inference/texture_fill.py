@@ -20,8 +20,9 @@ valid band's value along the axis, or, when its own seen
 colours are nearer to them, the valid band's on its other side or (the hips) the thighs' garment: the front's evidence
 only chooses among garments the sides show, so a print is never copied. A hand whose colour came out as a garment's
 of the body around it (the fitted hand lay on the sleeve or the trousers in the photo) takes the face's skin; the
-torso's sides ignore colours of the hair (unless it is skin-coloured) above ``HAIR_FROM`` of the shoulders' height:
-long hair over the shoulders is not the shirt. The photo's light (the
+torso's sides ignore colours of the hair (unless it is skin-coloured) above ``HAIR_FROM`` of the shoulders' height,
+and skin-coloured ones unless the chest's front is skin-coloured too: long hair over the shoulders and bare arms
+hanging beside the body are not the shirt. The photo's light (the
 garments' seen brightness against their front colour by surface direction, ``Matcap``) then shades the dominant
 colour, facing-away points as if turned to the camera: a statistic of the front, not a copy of it.
 The bands are then smoothed along the axis (a running median over ``SMOOTH_BANDS``, which keeps steps such as a
@@ -96,23 +97,39 @@ def weighted_median(groups, values, weights, n_groups):
 
 
 def _drop_inserts(out, run, valid, top_open=False):
-    """In place: a short run (at most ``INSERT_MAX_M``) between two runs of one garment is a front feature that
-    fills the photo's view of those bands (a print across a chest whose sides the arms hide), not a garment of its
-    own: it takes the garment around it. A belt between a shirt and trousers, or a hem, is not between one garment.
-    ``top_open``: the last run, with only bands without statistics above it (the torso below the shoulders), counts
-    as between the run below and that run's garment continued upwards."""
+    """In place: short runs (together at most ``INSERT_MAX_M``) between two runs of one garment are a front feature
+    that fills the photo's view of those bands (a print across a chest whose sides the arms hide, letters of two
+    colours across a jersey), not garments of their own: they take the garment around them. A belt between a shirt
+    and trousers, or a hem, is not between one garment. ``top_open``: the last run, with only bands without
+    statistics above it (the torso below the shoulders), counts as between the run below and that run's garment
+    continued upwards."""
     nr = int(run.max()) + 1
-    for r in range(1, nr - 1 + bool(top_open)):
-        ks = np.nonzero(run == r)[0]
-        before, after = np.nonzero(run == r - 1)[0], np.nonzero(run == r + 1)[0]
-        if not len(ks) or not len(before) or (ks[-1] - ks[0] + 1) * BIN_M > INSERT_MAX_M:
+    bands = [np.nonzero(run == r)[0] for r in range(nr)]
+    r = 1
+    while r < nr:
+        a = out[bands[r - 1][-1]] if len(bands[r - 1]) else None
+        if a is None or not len(bands[r]) or same_garment(out[bands[r][0]][None], a[None])[0]:
+            r += 1
             continue
-        a = out[before[-1]]
-        c = out[after[0]] if len(after) else a
-        if same_garment(a[None], c[None])[0] and not same_garment(out[ks[0]][None], a[None])[0]:
-            out[ks] = 0.5 * (a + c)
-            run[ks] = -1
-            valid[ks] = False
+        done = False
+        for e in range(r, nr):          # runs r..e between run r-1 and run e+1 (a loop over runs: tens)
+            if not len(bands[e]) or (bands[e][-1] - bands[r][0] + 1) * BIN_M > INSERT_MAX_M:
+                break
+            if e + 1 < nr and len(bands[e + 1]):
+                c = out[bands[e + 1][0]]
+            elif e + 1 == nr and top_open and e == r:   # only a single last run is open at the top
+                c = a
+            else:
+                continue
+            if same_garment(a[None], c[None])[0]:
+                ks = np.concatenate(bands[r:e + 1])
+                out[ks] = 0.5 * (a + c)
+                run[ks] = -1
+                valid[ks] = False
+                r, done = e + 1, True
+                break
+        if not done:
+            r += 1
 
 
 def _fill_bands(centres, out, valid, b, seen, colours, extra=(), extra_below=np.inf, joins=()):
@@ -162,10 +179,11 @@ def _sides(s, az, seen, colours, lo, nb, cap=None, outline=None, exclude=None):
     neck a collar or an opening fills the view, and its sides are the shoulders' tops). ``outline``: a function of
     band centres giving the photo's colour just inside the part's outline at each (NaN where none), used instead of
     the vertices' (the head, whose sides the photo shows as its outline: hair framing a face, ears, a neck).
-    ``exclude``: (colour, height): seen samples of that colour above that height are not the part's garment (long
-    hair over a torso's shoulders)."""
-    if exclude is not None and seen.any():
-        colour, above = exclude
+    ``exclude``: (colour, height) pairs: seen samples of that colour above that height are not the part's garment
+    (long hair over a torso's shoulders, bare arms beside a shirt)."""
+    for colour, above in exclude or ():
+        if not seen.any():
+            break
         seen = seen.copy()
         sel = seen & (s > above)
         seen[sel] = ~same_garment(colours[sel], np.broadcast_to(colour, (int(sel.sum()), 3)))
@@ -277,6 +295,13 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
     head = np.nonzero((parts == HEAD) & seen & (az < FACE_AZ))[0]
     skin = np.median(colours[head], axis=0) if len(head) >= 10 else None
     bald = hair is None or (skin is not None and same_garment(np.asarray(hair)[None], skin[None])[0])
+    # what is not the torso's garment at its sides: long hair over the shoulders, and skin (bare arms hanging beside
+    # it) unless the torso's own front is skin-coloured (a bare chest, a skin-toned top)
+    not_torso = [(hair, HAIR_FROM * levels["shoulders"])] if not bald and "shoulders" in levels else []
+    chest = np.nonzero((parts == TORSO) & seen & (az < FACE_AZ))[0]
+    if skin is not None and len(chest) >= 10 and not same_garment(np.median(colours[chest], axis=0)[None],
+                                                                  skin[None])[0]:
+        not_torso.append((skin, -np.inf))
     bands = {}
     pool_v, pool_p = [], []
     for p in range(len(PARTS)):
@@ -286,9 +311,7 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
         lo = s[idx].min()
         nb = max(1, int(np.ceil((s[idx].max() - lo) / BIN_M)) + 1)
         got = _sides(s[idx], az[idx], seen[idx], colours[idx], lo, nb, levels.get("shoulders") if p == TORSO else None,
-                     head_outline if p == HEAD else None,
-                     (hair, HAIR_FROM * levels["shoulders"]) if p == TORSO and not bald and "shoulders" in levels
-                     else None)
+                     head_outline if p == HEAD else None, not_torso if p == TORSO else None)
         if got is None:
             continue
         b, side, valid, run = got

@@ -11,7 +11,8 @@ A surface point (camera frame, with its unit normal) is *seen*, with a confidenc
   (``BEHIND``): the photo's hand on a chest or a forearm across a belly never sits exactly where the fitted character
   has it, so the chest's texels around the character's hand might be the photo's hand; they are left to the fill
   instead. Nor within ``OCCLUDER_FRAC`` of such a part where the photo there has that part's colour (nearer to its
-  median than to any other part's): the photo's hand beyond the band. The bands are bitmasks of the parts
+  median than to any other part's, and that colour is not common on the part behind: a face is skin like a
+  hand): the photo's hand beyond the band. The bands are bitmasks of the parts
   (computed on a coarser raster), tested against the part owning the point's pixel on the fine one. The owner map
   is taken from the textured surface and, when given, from the bare fitted body too (a surface shaped out to the
   silhouette may swallow a hand resting on the belly, which the body still has in front),
@@ -39,7 +40,8 @@ BG_TOL = 0.08           # …a sample this close to the nearest background colou
 BAND_FRAC = 0.015       # occlusion band around a non-adjacent part in front, fraction of the person's height
 BEHIND = 0.05           # metres: a non-adjacent part up to this far behind still makes a band
 OCCLUDER_FRAC = 0.05    # beyond the band, photo pixels of the occluder's colour this close (fraction of height)…
-OCCLUDER_TOL = 0.15     # …within this sRGB distance of the occluder's median colour are the occluder too
+OCCLUDER_TOL = 0.15     # …within this sRGB distance of the occluder's median colour are the occluder too…
+SHARED_FRAC = 0.2       # …unless this share of the pixels of the part behind has that colour as well
 
 
 def nearest(img, xy):
@@ -96,19 +98,26 @@ def occlusion_band(zbuf, owner, radius_px):
 def occluder_coloured(photo, zbuf, owner, radius_px, part_colours):
     """H×W bitmask like ``occlusion_band``: part h where the pixel is within ``radius_px`` of h, within
     ``OCCLUDER_TOL`` of h's median colour, and nearer to it than to any other part's: the photo's hand a little
-    beyond the character's hand."""
+    beyond the character's hand. Not on a part that itself shows h's colour over ``SHARED_FRAC`` of its pixels
+    (a face beside a hand is skin too: the colour cannot tell them apart there)."""
     bits = np.zeros(owner.shape, np.int32)
     keys = list(part_colours)
     if len(keys) < 2:
         return bits
     refs = np.stack([part_colours[k] for k in keys])
+    present = owner >= 0
+    counts = np.bincount(owner[present], minlength=int(owner.max()) + 1)
     for h, box, near in _near_parts(zbuf, owner, radius_px):
         if h not in part_colours:
             continue
+        like = np.linalg.norm(photo[present] - part_colours[h], axis=-1) < OCCLUDER_TOL
+        shared = np.bincount(owner[present], weights=like, minlength=len(counts)) / np.maximum(counts, 1)
+        shared[h] = 0.0
         d = np.linalg.norm(photo[box][..., None, :] - refs, axis=-1)
         mine = d[..., keys.index(h)]
         others = np.delete(d, keys.index(h), axis=-1).min(axis=-1)
-        bits[box] |= (near & (mine < OCCLUDER_TOL) & (mine < others)).astype(np.int32) << h
+        distinct = shared[np.maximum(owner[box], 0)] < SHARED_FRAC
+        bits[box] |= (near & (mine < OCCLUDER_TOL) & (mine < others) & distinct).astype(np.int32) << h
     return bits
 
 
