@@ -95,13 +95,14 @@ def test_a_face_beside_a_hand_is_not_the_hand_by_its_colour():
         zbuf = np.where(owner == hand, 1.0, 2.0).astype(np.float32)
         zbuf[owner < 0] = np.inf
         photo = np.tile(behind_colour, (H, W, 1)).astype(np.float64)
-        if behind == HEAD:
-            photo[:8] = np.array([0.1, 0.08, 0.07])   # hair above the face
+        if behind == HEAD:                          # long dark hair around a face (the head's median is the hair)
+            photo[:, :40] = np.array([0.1, 0.08, 0.07])
+            photo[16:48, 18:36] = SKIN
         photo[20:40, 8:24] = SKIN                   # the photo's hand, wider than the fitted one
         colours = tv.part_colours(photo, owner)
         bits = tv.occluder_coloured(photo, zbuf, owner, 8.0, colours)
         beyond = (bits[20:40, 20:24] >> hand) & 1   # the photo's hand beside the fitted hand
-        face = (bits[10:50, 24:30] >> hand) & 1     # the part behind, in its own colour, beside the hand
+        face = (bits[16:48, 24:30] >> hand) & 1     # the part behind, in its own colour, beside the hand
         if flagged:
             assert beyond.all(), "the photo's hand beyond the fitted one is not found by its colour on the shirt"
             assert not face.any()
