@@ -4,26 +4,28 @@ it was hidden, the face in its place, a back that belongs to the clothes.
 Each case goes through the product as a user runs it (person stage, reconstruction, rig, decimation, UV atlas, bake at
 the product's defaults). The finished character is judged in its rest pose, where the parts are apart, by oracles
 that share no code with the texturing: the texture is read by scipy's ``map_coordinates`` at random points of the
-rest mesh (through the character's UVs); each point finds its truth on the true body put in the same rest pose
-(A-pose, the truth's own shape) and aligned to the character's skeleton by a similarity (Umeyama on the joints),
-nearest true vertex facing the same way. The truth's appearance at a vertex is what a camera shows of it: the front
-render where the true camera sees it (depth within 1 cm), else the render from behind (the body turned 180° under the
-same camera and light), both through builtin_eval's own z-buffer; the hands-on-body case hides the chest from both,
-and those points are left out of the error numbers.
+rest mesh (through the character's UVs); each point finds its truth at the same point of the true body: the
+character's surface is the fitted body displaced (its vertex i is the body model's vertex i, as is the true body's),
+so a point's true counterpart is its triangle's nearest corner (no spatial alignment of two differently shaped
+bodies, whose nearest points behind a concave lower back land centimetres lower on the buttocks). The truth's
+appearance at a vertex is what a camera shows of it: the front render where the true camera sees it (depth within
+1 cm), else the render from behind (the body turned 180° under the same camera and light), both through
+builtin_eval's own z-buffer; the hands-on-body case hides the chest from both, and those points are left out of the
+error numbers. Garment edges are measured on the true body in the same rest pose.
 """
 
 import numpy as np
 import pytest
 
-from builtin_eval import opencv_project, umeyama, zbuffer_raster
+from builtin_eval import opencv_project, zbuffer_raster
 from render_texture_cases import load_cases, own_corners
 from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
 from character_from_photo.inference.person import detect_person
 from character_from_photo.inference.photo import load_photo
 
 N_POINTS = 120_000
-INTERIOR_M = 0.03   # colour errors are measured this far inside a garment's edge on the true body (the back's edges
-#                     are drawn at the body mesh's vertex spacing, 2-3 cm on the torso)
+INTERIOR_M = 0.03   # colour errors are measured this far inside a garment's edge on the true body (the truth's
+#                     edges are drawn at the body mesh's vertex spacing, 2-3 cm on the torso)
 CORNER_NEAR_M = 0.008  # a facial corner is judged by the seen vertices this close to it (1.5× if fewer than 5)
 # the issue's bound, 2 % of the head's height, on the face seen from the front; 3 % on the face turned 20°, whose far
 # mouth corner lands 2.8 % off: the face mesh model itself puts that corner 3 px (2.3 %) beside it (BlazePose too)
@@ -77,11 +79,8 @@ def evaluate(it, rec, model):
     front, seen_f = _visible_colours(it["verts"], it["faces"], photo, c["K"], c["R"], c["t"], nb)
     back, seen_b = _visible_colours(it["back_verts"], it["faces"], it["back_photo"], c["K"], c["R"], c["t"], nb)
     appearance = np.where(seen_f[:, None], front, np.where(seen_b[:, None], back, np.nan))
-    # the truth in the character's rest pose (A-pose, true shape), aligned on the skeleton
-    posed = model.forward(it["shape"], rest_pose_rotations(model, it["shape"], "A"))
-    align = umeyama(posed.joints, ch.rest_joints)
-    T = align(posed.verts)
-    TN = vertex_normals(T, model.faces)
+    # the truth in the rest pose (A-pose, its own shape), where its garments' edges are measured
+    T = model.forward(it["shape"], rest_pose_rotations(model, it["shape"], "A")).verts
     # random points on the character's rest surface, area-weighted, with their texture colour
     rng = np.random.default_rng(0)
     V, F = ch.rest_verts, np.asarray(ch.faces)
@@ -96,10 +95,11 @@ def evaluate(it, rec, model):
     S = tex.shape[0]
     colour = np.stack([map_coordinates(tex[..., k], [(1 - tuv[:, 1]) * S - 0.5, tuv[:, 0] * S - 0.5], order=1,
                                        mode="nearest") for k in range(3)], 1)
-    # nearest true vertex facing the same way (of 8 candidates)
-    _, j = cKDTree(T).query(P, k=8)
-    agree = np.einsum("nc,nkc->nk", N, TN[j]) > 0.3
-    tv = j[np.arange(N_POINTS), np.where(agree.any(1), np.argmax(agree, axis=1), 0)]
+    # the same point of the true body: the character's surface is the fitted body displaced (its vertex i is body
+    # vertex i), so a point's true counterpart is its triangle's nearest corner on the true body — no alignment
+    # or nearest-point search (which, behind a concave lower back, lands on the buttocks centimetres lower)
+    assert ch.n_verts == nb, "the check reads the truth by the body's vertex numbers"
+    tv = F[f, np.argmax(b, axis=1)]
     # distance of every true vertex from the nearest vertex of another label (a garment's edge)
     lab = it["labels"]
     edge = np.full(len(T), np.inf)
@@ -203,6 +203,7 @@ def test_long_hair_covers_the_back_of_the_head(results):
     assert share > 0.9
 
 
+@pytest.mark.oracle   # the head's own corners come from the anny package's segmentation (Python 3.11 tier)
 def test_eye_and_mouth_corners_land_on_the_head_s_own(results):
     """The photo's eyes and mouth on the character's head: the head's own eye corners (the ends of its eyelid
     openings) and mouth corners (the ends of its lips' parting line) take their colour from where the photo shows
@@ -271,6 +272,7 @@ def test_eye_and_mouth_corners_land_on_the_head_s_own(results):
     assert not bad, f"facial corners off by more than allowed (CORNER_TOL): {bad}"
 
 
+@pytest.mark.oracle
 def test_the_face_alignment_uses_the_head_sown_corners():
     """The product's facial feature vertices (texture_face.FEATURES) are the corners the segmentation gives."""
     from character_from_photo.inference.texture_face import FEATURES

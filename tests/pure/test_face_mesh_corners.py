@@ -6,8 +6,11 @@ corner to the other side's mouth corner, about 7 cm) of the true corners project
 6 %), and much closer than BlazePose's own face landmarks on a face turned 20°."""
 
 import numpy as np
+import pytest
 
 from character_from_photo.inference import face_mesh as fm
+
+pytestmark = pytest.mark.oracle   # the true corners come from the anny package's segmentation (Python 3.11 tier)
 
 
 def test_the_face_mesh_finds_the_eye_and_mouth_corners():
