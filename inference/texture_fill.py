@@ -21,8 +21,8 @@ colours are nearer to them, the valid band's on its other side or (the hips) the
 only chooses among garments the sides show, so a print is never copied. A hand whose colour came out as a garment's
 of the body around it (the fitted hand lay on the sleeve or the trousers in the photo) takes the face's skin; the
 torso's sides ignore colours of the hair (unless it is skin-coloured) above ``HAIR_FROM`` of the shoulders' height,
-and skin-coloured ones unless the chest's front is skin-coloured too: long hair over the shoulders and bare arms
-hanging beside the body are not the shirt. The photo's light (the
+and ones of the face's very hue unless the chest's front is skin-coloured too: long hair over the shoulders and
+bare arms hanging beside the body are not the shirt. The photo's light (the
 garments' seen brightness against their front colour by surface direction, ``Matcap``) then shades the dominant
 colour, facing-away points as if turned to the camera: a statistic of the front, not a copy of it.
 The bands are then smoothed along the axis (a running median over ``SMOOTH_BANDS``, which keeps steps such as a
@@ -73,6 +73,8 @@ HAIR_FROM = 0.6     # hair may hang over the torso above this fraction of the sh
 HIPS_BELOW = 0.4    # the torso's hips (which may take the thighs' garment) lie below this fraction of it
 INSERT_MAX_M = 0.15  # a run at most this long between two runs of one garment is a front feature (``_drop_inserts``)
 HANDS = (PART_INDEX["hand.L"], PART_INDEX["hand.R"])
+BARE_HUE_TOL = 0.1   # the torso's side samples this close to the face's hue are bare arms (measured: bare arms 0.01-0.03 off,
+#                     a camel coat's sleeves 0.14, a beige blouse's 0.10)
 THIGHS = (PART_INDEX["upperleg.L"], PART_INDEX["upperleg.R"])
 
 
@@ -163,13 +165,14 @@ def _fill_bands(centres, out, valid, b, seen, colours, extra=(), extra_below=np.
     return res
 
 
-def same_garment(colours, ref, light_ratio=None):
+def same_garment(colours, ref, light_ratio=None, hue_tol=None):
     """(N,) bool: ``colours`` could be ``ref`` (both (N, 3) sRGB) under other light: in log space, the shift shared by
     the three channels (shading) is under ``light_ratio`` (default ``LIGHT_RATIO``) and what differs between the
-    channels under ``HUE_TOL``."""
+    channels under ``hue_tol`` (default ``HUE_TOL``)."""
     d = np.log(colours + 0.02) - np.log(ref + 0.02)
     shade = d.mean(axis=1)
-    return (np.abs(shade) < np.log(light_ratio or LIGHT_RATIO)) & (np.abs(d - shade[:, None]).max(axis=1) < HUE_TOL)
+    return (np.abs(shade) < np.log(light_ratio or LIGHT_RATIO)) & \
+        (np.abs(d - shade[:, None]).max(axis=1) < (hue_tol or HUE_TOL))
 
 
 def _sides(s, az, seen, colours, lo, nb, cap=None, outline=None, exclude=None):
@@ -181,12 +184,12 @@ def _sides(s, az, seen, colours, lo, nb, cap=None, outline=None, exclude=None):
     the vertices' (the head, whose sides the photo shows as its outline: hair framing a face, ears, a neck).
     ``exclude``: (colour, height) pairs: seen samples of that colour above that height are not the part's garment
     (long hair over a torso's shoulders, bare arms beside a shirt)."""
-    for colour, above in exclude or ():
+    for colour, above, hue in exclude or ():
         if not seen.any():
             break
         seen = seen.copy()
         sel = seen & (s > above)
-        seen[sel] = ~same_garment(colours[sel], np.broadcast_to(colour, (int(sel.sum()), 3)))
+        seen[sel] = ~same_garment(colours[sel], np.broadcast_to(colour, (int(sel.sum()), 3)), hue_tol=hue)
     if not seen.any():
         return None
     b = np.clip(((s - lo) / BIN_M).astype(np.int64), 0, nb - 1)
@@ -295,13 +298,14 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
     head = np.nonzero((parts == HEAD) & seen & (az < FACE_AZ))[0]
     skin = np.median(colours[head], axis=0) if len(head) >= 10 else None
     bald = hair is None or (skin is not None and same_garment(np.asarray(hair)[None], skin[None])[0])
-    # what is not the torso's garment at its sides: long hair over the shoulders, and skin (bare arms hanging beside
-    # it) unless the torso's own front is skin-coloured (a bare chest, a skin-toned top)
-    not_torso = [(hair, HAIR_FROM * levels["shoulders"])] if not bald and "shoulders" in levels else []
+    # what is not the torso's garment at its sides: long hair over the shoulders, and skin of the face's very hue
+    # (``BARE_HUE_TOL``: bare arms hanging beside it; a skin-toned coat's hue is further off) unless the torso's own
+    # front is skin-coloured (a bare chest, a skin-toned top)
+    not_torso = [(hair, HAIR_FROM * levels["shoulders"], None)] if not bald and "shoulders" in levels else []
     chest = np.nonzero((parts == TORSO) & seen & (az < FACE_AZ))[0]
     if skin is not None and len(chest) >= 10 and not same_garment(np.median(colours[chest], axis=0)[None],
                                                                   skin[None])[0]:
-        not_torso.append((skin, -np.inf))
+        not_torso.append((skin, -np.inf, BARE_HUE_TOL))
     bands = {}
     pool_v, pool_p = [], []
     for p in range(len(PARTS)):

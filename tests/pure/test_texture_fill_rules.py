@@ -47,36 +47,50 @@ def test_a_band_longer_than_a_front_feature_stays():
 
 
 def _cylinder(n_rings=30, n_around=48, radius=0.15, height=0.6, depth=3.0):
-    """A torso-like cylinder in the camera frame (camera at the origin, the part's axis upright at ``depth``), and
-    a small head-like ring facing the camera above it."""
+    """A torso-like cylinder in the camera frame (camera at the origin, the part's axis upright at ``depth``), a
+    small head-like ring facing the camera above it and an arm-like ring beside it: (verts, parts, axes, normals,
+    azimuths)."""
+    from character_from_photo.inference.texture_parts import PART_INDEX
+
     a = np.linspace(-np.pi, np.pi, n_around, endpoint=False)
     y = np.linspace(0.0, height, n_rings)
     A, Y = np.meshgrid(a, y)
     torso = np.stack([radius * np.sin(A.ravel()), -Y.ravel(), depth - radius * np.cos(A.ravel())], 1)
     normals = np.stack([np.sin(A.ravel()), np.zeros(A.size), -np.cos(A.ravel())], 1)
     az = np.degrees(np.abs(A.ravel()))                  # 0: facing the camera, 180: facing away
-    head = np.stack([0.05 * np.sin(a[::4]), np.full(len(a[::4]), -height - 0.15), depth - 0.1 + 0 * a[::4]], 1)
-    verts = np.concatenate([torso, head])
-    parts = np.concatenate([np.full(len(torso), TORSO), np.full(len(head), HEAD)])
+    ring = a[::4]
+    head = np.stack([0.05 * np.sin(ring), np.full(len(ring), -height - 0.15), depth - 0.1 + 0 * ring], 1)
+    arm = np.stack([np.full(len(ring), radius + 0.06), np.linspace(-0.1, -0.4, len(ring)), np.full(len(ring), depth - 0.05)], 1)
+    verts = np.concatenate([torso, head, arm])
+    parts = np.concatenate([np.full(len(torso), TORSO), np.full(len(head), HEAD),
+                            np.full(len(arm), PART_INDEX["upperarm.L"])])
     axes = np.zeros((len(PARTS), 2, 3))
     axes[:] = [[0.0, 0.0, depth], [0.0, -height, depth]]
     axes[HEAD] = [[0.0, -height - 0.1, depth], [0.0, -height - 0.3, depth]]
-    nrm = np.concatenate([normals, np.tile([0.0, 0.0, -1.0], (len(head), 1))])
-    return verts, parts, axes, nrm, np.concatenate([az, np.zeros(len(head))])
+    nrm = np.concatenate([normals, np.tile([0.0, 0.0, -1.0], (len(head) + len(arm), 1))])
+    return verts, parts, axes, nrm, np.concatenate([az, np.zeros(len(head) + len(arm))])
+
+
+CAMEL = np.array([0.55, 0.40, 0.22])   # a skin-toned coat: the same garment as the skin by ``same_garment``'s hue
 
 
 def test_bare_arms_beside_a_shirt_are_not_its_side_colour():
     """The photo shows a blue shirt's front and, at its sides, the bare arms hanging beside it (skin, the face's
-    colour): the shirt's back is the shirt, not skin. The control: a bare torso (skin at its front too) keeps skin."""
+    colour): the shirt's back is the shirt, not skin. The controls: a bare torso (skin at its front too) keeps skin;
+    a camel coat open over a blue top (its sides and sleeves camel, one garment with the skin by ``same_garment`` but
+    not of its very hue) is camel at the back."""
     verts, parts, axes, normals, az = _cylinder()
     seen = az < 85
     torso = parts == TORSO
-    for front, want in ((BLUE, BLUE), (SKIN, SKIN)):
-        colours = np.where((torso & (az < 40))[:, None], front, SKIN)
+    arm = ~torso & (parts != HEAD)
+    for front, sides, want in ((BLUE, SKIN, BLUE), (SKIN, SKIN, SKIN), (BLUE, CAMEL, CAMEL)):
+        colours = np.where((torso & (az < 40))[:, None], front, sides)
+        colours[parts == HEAD] = SKIN
+        colours[arm] = sides
         dom = tf.dominant_colours(verts, parts, axes, colours, seen, normals)[0]
         back = torso & (az > 120)
         got = np.median(dom[back], axis=0)
-        assert tf.same_garment(got[None], want[None])[0] and np.linalg.norm(got - want) < 0.1, (front, got)
+        assert np.linalg.norm(got - want) < 0.1, (front, sides, got)
 
 
 def test_a_face_beside_a_hand_is_not_the_hand_by_its_colour():
