@@ -17,8 +17,8 @@ Entry points::
 - ``vertex_colors`` (V×3 sRGB in [0, 1]) and ``sampler(positions, normals, face_index) -> (N, 3)``: a complete
   colour for points on the surface in the same frame as ``verts``. ``texture_sampler`` / ``texture_sampler_verts``
   are the pair ``texturing.texture_character`` takes: the photo's colour with its confidence (N, 4), baked over the
-  decimated character's vertex colours, on the decimated character re-posed into the photo pose (it ignores
-  ``face_index``, so any decimated copy works).
+  fill per texel (``builtin_texture.SurfaceTexture.texel_fill``, on the decimated character's own faces), on the
+  decimated character re-posed into the photo pose.
 - ``fit`` (``body_fit.BodyFit``: shape, rotmats, translation, camera, body verts, joints), ``camera`` (dict:
   ``focal_px``, ``cx``, ``cy``, ``width``, ``height``; projection in ``camera.project``), ``model``.
 - ``numbers``: ``reproj_px``, ``reproj_pct`` (mean 2D landmark error, % of the person's height), ``silhouette_iou``
