@@ -39,7 +39,7 @@ class Options:
 
     def builtin(self):
         """The built-in path's options for this job."""
-        from .inference.builtin_path import BuiltinOptions
+        from .inference.builtin.path import BuiltinOptions
 
         return BuiltinOptions(rest_pose=self.rest_pose)
 
@@ -109,7 +109,7 @@ class _Stages:
 
 def learned_models_ready(options):
     """(ready, reason): whether the learned path can run with these options."""
-    from .inference.model_registry import check_models
+    from .inference.learned.registry import check_models
 
     if not options.models_dir:
         return False, "no learned models folder is set"
@@ -134,8 +134,8 @@ def choose_path(options):
 
 
 def _self_check(character, person, photo, numbers):
-    """The finished character measured against the photo (``inference/quality.py``): numbers and a verdict."""
-    from .inference.quality import assess
+    """The finished character measured against the photo (``inference/checks/quality.py``): numbers and a verdict."""
+    from .inference.checks.quality import assess
 
     mask = person.mask if person is not None else photo.mask
     return assess(character, mask=mask,
@@ -152,7 +152,7 @@ def run(photo_path, options=None, progress=None, cancel=None):
     warnings = []
 
     stages.begin("Reading the photo")
-    from .inference.photo import load_photo
+    from .inference.photo.load import load_photo
     photo = load_photo(photo_path)
     warnings += photo.warnings
     stages.end()
@@ -163,13 +163,13 @@ def run(photo_path, options=None, progress=None, cancel=None):
 
     if path == "builtin":
         stages.begin("Finding the person")
-        from .inference.person import detect_person
+        from .inference.photo.person import detect_person
         person = detect_person(photo, progress=stages.report, threads=options.threads or None)
         warnings += list(person.warnings)
         stages.end()
 
         stages.begin("Reconstructing the body")
-        from .inference import builtin_path
+        from .inference.builtin import path as builtin_path
         opts = options.builtin()
         rec = builtin_path.reconstruct_builtin(photo, person, opts, progress=stages.report)
         stages.end()
@@ -182,7 +182,7 @@ def run(photo_path, options=None, progress=None, cancel=None):
     else:
         stages.begin("Finding the person")
         if photo.mask is None:  # PIFu needs a mask: the built-in segmentation gives it
-            from .inference.person import detect_person
+            from .inference.photo.person import detect_person
             person = detect_person(photo, progress=stages.report, threads=options.threads or None)
             warnings += list(person.warnings)
             mask = person.mask
@@ -191,8 +191,8 @@ def run(photo_path, options=None, progress=None, cancel=None):
         stages.end()
 
         stages.begin("Reconstructing the body")
-        from .inference import learned_path
-        from .rigging.smpl import SMPLModel
+        from .inference.learned import path as learned_path
+        from .rigging.body.smpl import SMPLModel
         smpl = SMPLModel.load(options.smpl_file)
         res = learned_path.reconstruct(photo, options.models_dir, smpl, mask=mask, threads=options.threads,
                                        rest_pose=options.rest_pose, progress=stages.report, cancel=stages.cancelled)

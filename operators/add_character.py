@@ -68,7 +68,7 @@ class CHARPHOTO_OT_add_character(JobOperator, ImportHelper):
 
     def run(self, context):
         from .. import pipeline
-        from ..inference.photo import check_photo_path
+        from ..inference.photo.load import check_photo_path
 
         photo = bpy.path.abspath(self.filepath)
         check_photo_path(photo)

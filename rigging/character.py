@@ -1,7 +1,7 @@
 """The one hand-off type between the bpy-free core and Blender: a rigged character in its rest pose.
 
 Units are metres in the body model's own frame (Y up, the body facing +Z); ``scene/build.py`` converts to
-Blender's Z-up exactly once. Rotations follow ``rigging/skinning.py``: ``photo_pose[j]`` is joint j's local
+Blender's Z-up exactly once. Rotations follow ``rigging/body/skinning.py``: ``photo_pose[j]`` is joint j's local
 rotation relative to the rest pose, expressed in the rest pose's (axis-aligned) body frame, applied about
 the joint; ``photo_translation`` moves the root joint. Posing the rest mesh with these through linear
 blend skinning (``skin_indices``/``skin_weights``) gives the character as it stood in the photo.

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from . import skinning
-from .rotations import swing
+from .body import skinning
+from ..geometry.rotations import swing
 from .weights import SkinWeights, transfer_weights
 
 COND_FLOOR = 1.0 / 1.5       # smallest singular value the anchored inverse allows: offsets grow at most 1.5×

@@ -20,10 +20,9 @@ import numpy as np
 from mathutils import Matrix
 
 from ..rigging.character import default_tails
-from ..rigging.rotations import mat_to_quat
+from ..geometry.rotations import mat_to_quat
 from . import material
-from .axes import (BLENDER_FROM_BODY as C, from_blender, pose_bone_path, rest_orientations,  # noqa: F401
-                   rotations_from_blender, rotations_to_blender, to_blender)
+from .axes import (BLENDER_FROM_BODY as C, from_blender, pose_bone_path, rest_orientations, rotations_from_blender, rotations_to_blender, to_blender)
 
 PHOTO_POSE = "Photo Pose"
 _WEIGHT_BITS = 22  # vertex weights are written as sums of powers of two: exact to 2**-22

@@ -52,7 +52,7 @@ def photo_background_image(photo_path, max_side=2048):
     file. Blender itself ignores EXIF orientation, and a linked file is lost when the folder moves.
     Returns (image, '') or (None, the reason it cannot be read)."""
     from ..errors import InputError
-    from ..inference.photo import upright_image
+    from ..inference.photo.load import upright_image
 
     try:
         pic = upright_image(photo_path, max_side=max_side).convert("RGBA")

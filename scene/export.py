@@ -63,7 +63,7 @@ def _bone_names(armature, naming):
         return
     if naming not in BONE_NAMINGS:
         raise InputError(f"Unknown bone naming '{naming}': choose {' or '.join(BONE_NAMINGS)}.")
-    from ..rigging.bone_roles import engine_names
+    from ..rigging.motion.bone_roles import engine_names
     from .mocap import armature_skeleton
 
     skel, _, _ = armature_skeleton(armature)

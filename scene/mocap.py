@@ -8,7 +8,7 @@ range is widened to cover them; ``stack=True`` puts them all at the scene's firs
 blending in the NLA editor. No active action is left on the armature (it would override the NLA); an action
 that was active is kept in the file with a fake user, and the "Photo Pose" track stays muted.
 
-The retargeting itself is bpy-free (``rigging/bvh.py``, ``rigging/retarget.py``). Here the armature's
+The retargeting itself is bpy-free (``rigging/motion/bvh.py``, ``rigging/motion/retarget.py``). Here the armature's
 rest skeleton is read back into the body frame (Blender Z-up → Y-up, the inverse of ``scene/build.py``'s
 ``(x, y, z) → (x, -z, y)``) and the resulting rotations are turned into each bone's own rest frame.
 """
@@ -20,7 +20,7 @@ import bpy
 import numpy as np
 
 from ..errors import InputError
-from ..rigging import bvh, retarget
+from ..rigging.motion import bvh, retarget
 from .axes import BLENDER_FROM_BODY, pose_bone_path, rest_orientations
 
 

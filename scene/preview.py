@@ -90,7 +90,7 @@ def render_preview(collection, photo_path, out_path, height=768):
             bpy.data.cameras.remove(cam_data)
         panels = []
         if photo_path and os.path.isfile(photo_path):
-            from ..inference.photo import upright_image
+            from ..inference.photo.load import upright_image
 
             im = upright_image(photo_path)  # EXIF orientation applied, sRGB, as the reconstruction saw it
             panels.append(im.resize((max(1, round(im.width * height / im.height)), height)))

@@ -32,8 +32,8 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import InputError
-from ..rigging.mesh import vertex_normals
-from .colour import linear_to_srgb8, srgb_to_linear
+from ..geometry.mesh import vertex_normals
+from ..geometry.colour import linear_to_srgb8, srgb_to_linear
 
 VALID_SIZES = (256, 512, 1024, 2048, 4096)
 _BATCH_TEXELS = 1 << 21

@@ -17,8 +17,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import InputError
-from .colour import linear_to_srgb, srgb_to_linear
-from ..rigging.mesh import vertex_normals
+from ..geometry.colour import linear_to_srgb, srgb_to_linear
+from ..geometry.mesh import vertex_normals
 from ..rigging.weights import closest_points
 
 DEFAULT_TARGET_FACES = 40000

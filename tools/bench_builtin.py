@@ -26,11 +26,11 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
     _package_alias()
-    from character_from_photo.inference import body_fit
-    from character_from_photo.inference.builtin_path import reconstruct_builtin
-    from character_from_photo.inference.person import detect_person
-    from character_from_photo.inference.photo import load_photo
-    from character_from_photo.rigging.anny import load_anny
+    from character_from_photo.inference.builtin import fit as body_fit
+    from character_from_photo.inference.builtin.path import reconstruct_builtin
+    from character_from_photo.inference.photo.person import detect_person
+    from character_from_photo.inference.photo.load import load_photo
+    from character_from_photo.rigging.body.anny import load_anny
 
     path = args.photo
     if not path:

@@ -46,9 +46,9 @@ def main(argv=None):
     ap.add_argument("--chunk", type=int, default=None, help="points per query run (runner default)")
     a = ap.parse_args(argv)
     _package()
-    from character_from_photo.inference import surface
-    from character_from_photo.inference.model_registry import check_models
-    from character_from_photo.inference.pifu import PIFu
+    from character_from_photo.inference.learned import isosurface as surface
+    from character_from_photo.inference.learned.registry import check_models
+    from character_from_photo.inference.learned.pifu import PIFu
     import learned_standins as S
 
     if not all(r.ok for r in check_models(a.models)[:4]):

@@ -20,7 +20,7 @@ core_package.install()
 import bpy  # noqa: E402
 
 import bvh_writer as W  # noqa: E402
-from character_from_photo.rigging import bvh, retarget  # noqa: E402
+from character_from_photo.rigging.motion import bvh, retarget  # noqa: E402
 from character_from_photo.scene import mocap  # noqa: E402
 
 BODY_TO_BLENDER = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])

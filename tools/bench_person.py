@@ -48,9 +48,9 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=None)
     args = ap.parse_args(argv)
     _package()
-    from character_from_photo.inference import blazepose as bp
-    from character_from_photo.inference import crops, person
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.inference.photo import blazepose as bp
+    from character_from_photo.inference.photo import crops, person
+    from character_from_photo.inference.photo.load import load_photo
 
     with tempfile.TemporaryDirectory() as tmp:
         path = args.photo or _default_photo(tmp)
@@ -111,7 +111,7 @@ def _search_cases(person, model):
     from skimage import data
 
     from character_from_photo.errors import NoPersonError
-    from character_from_photo.inference.photo import Photo
+    from character_from_photo.inference.photo.load import Photo
 
     small = np.asarray(Image.fromarray(data.astronaut()).resize((256, 256), Image.LANCZOS)) / 255.0
     big = np.full((1536, 1536, 3), 0.5, np.float32)

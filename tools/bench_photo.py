@@ -43,7 +43,7 @@ def main(argv=None):
     from PIL import Image, ImageCms
 
     import photo_variants as pv
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.inference.photo.load import load_photo
 
     tmp = tempfile.mkdtemp(prefix="charphoto-bench-photo-")
     rgb = _photo()

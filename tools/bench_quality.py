@@ -26,9 +26,10 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args(argv)
     core_package.install()
-    from character_from_photo.inference import builtin_path, quality
-    from character_from_photo.inference.person import detect_person
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.inference.builtin import path as builtin_path
+    from character_from_photo.inference.checks import quality
+    from character_from_photo.inference.photo.person import detect_person
+    from character_from_photo.inference.photo.load import load_photo
 
     path = args.photo
     if path is None:

@@ -18,8 +18,9 @@ PKG = "character_from_photo"
 core_package.install()
 
 import synthetic_smpl  # noqa: E402
-from character_from_photo.rigging import smpl, unpose, weights  # noqa: E402
-from character_from_photo.rigging.rotations import rodrigues  # noqa: E402
+from character_from_photo.rigging.body import smpl
+from character_from_photo.rigging import unpose, weights  # noqa: E402
+from character_from_photo.geometry.rotations import rodrigues  # noqa: E402
 from character_from_photo.rigging.character import Character  # noqa: E402
 
 
@@ -43,8 +44,8 @@ def main():
     t, skin = best_of(3, lambda: weights.transfer_weights(posed.verts, model.faces, model.weights, model.parents,
                                                             clothed, mesh.faces))
     print(f"weight transfer (SMPL, 24 joints): {len(clothed)} vertices, {len(mesh.faces)} faces: {t:.2f} s (target 2 s)")
-    if (ROOT / "assets" / "anny").is_dir() and (ROOT / "rigging" / "anny.py").exists():
-        from character_from_photo.rigging import anny
+    if (ROOT / "assets" / "anny").is_dir() and (ROOT / "rigging" / "body" / "anny.py").exists():
+        from character_from_photo.rigging.body import anny
 
         am = anny.load_anny()
         ap = am.forward(am.zero_shape(), rodrigues(rng.normal(0, 0.1, (am.n_joints, 3))))

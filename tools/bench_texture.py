@@ -70,10 +70,10 @@ def main(argv=None):
     ap.add_argument("--subdivide", action="store_true")
     ap.add_argument("--repeat", type=int, default=2)
     args = ap.parse_args(argv)
-    from character_from_photo.inference import builtin_texture
-    from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
-    from character_from_photo.inference.person import detect_person
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.texturing.photo import texture as builtin_texture
+    from character_from_photo.inference.builtin.path import character_from_builtin, reconstruct_builtin
+    from character_from_photo.inference.photo.person import detect_person
+    from character_from_photo.inference.photo.load import load_photo
     from character_from_photo.texturing.character import texture_character
 
     path = args.photo

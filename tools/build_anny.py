@@ -135,7 +135,7 @@ def _rebuild_tensor(storage, offset, size, stride, requires_grad=False, hooks=No
 def read_pth(data, what="torch archive"):
     """Decode a torch zip archive (bytes) into numpy arrays, admitting only tensor-rebuild globals."""
     _package_alias()
-    from character_from_photo.rigging.safe_pickle import RestrictedUnpickler
+    from character_from_photo.rigging.body.safe_pickle import RestrictedUnpickler
     from character_from_photo.errors import ModelError
 
     allowed = {("torch._utils", "_rebuild_tensor_v2"): _rebuild_tensor, ("collections", "OrderedDict"): OrderedDict}

@@ -16,7 +16,7 @@ after which two runs give the same sha256; ``--check`` proves it against the com
 pose_landmark_full and face_landmark (the 468-point face mesh, for the texture's face alignment) are
 converted: tf2onnx 1.16.1 crashes (segfault) on pose_detection.tflite, and selfie_segmentation.tflite needs
 the custom Convolution2DTransposeBias op. The person stage finds the person with the landmark model itself
-(see inference/person.py); the face crop comes from BlazePose's face landmarks (inference/face_mesh.py).
+(see inference/photo/person.py); the face crop comes from BlazePose's face landmarks (inference/photo/face_mesh.py).
 
 Runs only inside .venv-blazepose (tensorflow-cpu + tf2onnx, requirements/tools-blazepose.txt); never
 imported by the extension.

@@ -213,7 +213,7 @@ def compose_row(photo, stem, report, line, views_dir, text_w=560):
     import core_package
 
     core_package.install()
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.inference.photo.load import load_photo
 
     h = VIEW_PX
     panels = []

@@ -2,7 +2,7 @@
 
 Run: .venv/bin/python tools/convert_smpl.py SMPL_NEUTRAL.pkl [out.npz] [--betas 10]
 
-The pickle is read through the restricted unpickler of rigging/smpl.py (chumpy and scipy objects become
+The pickle is read through the restricted unpickler of rigging/body/smpl.py (chumpy and scipy objects become
 plain arrays; anything else refuses the file). The .npz holds only numeric arrays (``np.load`` with
 ``allow_pickle=False`` reads it) and is for the user's own machine: SMPL's licence forbids redistribution.
 """
@@ -19,7 +19,7 @@ PKG = "character_from_photo"
 core_package.install()
 
 from character_from_photo.errors import CharPhotoError  # noqa: E402
-from character_from_photo.rigging import smpl  # noqa: E402
+from character_from_photo.rigging.body import smpl  # noqa: E402
 
 
 def convert(src, dst=None, n_shape=10):

@@ -9,7 +9,7 @@ Run outside Blender with the development venv (torch):
 
 Each PIFu net becomes a filter graph (image → features, run once) and a query graph (features + points
 (1, 3, N), N dynamic → occupancy / rgb). The contract (names, shapes, normalisation, version) is written
-into each file's metadata under ``charphoto.contract``; ``inference/model_registry.py`` checks it.
+into each file's metadata under ``charphoto.contract``; ``inference/learned/registry.py`` checks it.
 Checkpoints are read with ``torch.load(weights_only=True)`` (no arbitrary pickles) and loaded with
 ``load_checkpoint_strict``, which names every renamed, missing, extra or reshaped key.
 """

@@ -24,9 +24,9 @@ def _package_alias():
 
 def render_view(verts, faces, colour_fn, camera, H, W, background=(0.25, 0.25, 0.28)):
     """Shaded numpy render of a mesh (camera frame) coloured by ``colour_fn(positions, normals)``."""
-    from character_from_photo.inference.camera import project
-    from character_from_photo.inference.raster import rasterize
-    from character_from_photo.inference.builtin_surface import vertex_normals
+    from character_from_photo.geometry.camera import project
+    from character_from_photo.geometry.raster import rasterize
+    from character_from_photo.inference.builtin.surface import vertex_normals
 
     uv, z = project(verts, camera)
     fid, bary, _ = rasterize(uv, z, faces, H, W)
@@ -64,9 +64,9 @@ def turned_sampler(sampler, centre, angle):
 def preview(photo_path, out_path, verbose=True):
     _package_alias()
     from PIL import Image
-    from character_from_photo.inference.builtin_path import reconstruct_builtin
-    from character_from_photo.inference.person import detect_person
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.inference.builtin.path import reconstruct_builtin
+    from character_from_photo.inference.photo.person import detect_person
+    from character_from_photo.inference.photo.load import load_photo
 
     photo = load_photo(photo_path)
     t0 = time.perf_counter()

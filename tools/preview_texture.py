@@ -33,7 +33,7 @@ def render_textured(verts, faces, loop_uvs, texture, camera, H, W, background=(0
 def _look(verts, yaw_deg, H, W, fill=0.9, target=None, height=None):
     """Camera-frame copy of body-frame ``verts`` (Y up, facing +Z) seen from ``yaw_deg`` (0 = the front), and a
     camera that frames them (``target``/``height``: frame that point/extent instead of the whole mesh)."""
-    from character_from_photo.inference.camera import default_camera
+    from character_from_photo.geometry.camera import default_camera
 
     a = np.deg2rad(yaw_deg)
     R = np.array([[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]])
@@ -50,9 +50,9 @@ def _look(verts, yaw_deg, H, W, fill=0.9, target=None, height=None):
 def preview(photo_path, out_path, size=512):
     core_package.install()
     from PIL import Image
-    from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
-    from character_from_photo.inference.person import detect_person
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.inference.builtin.path import character_from_builtin, reconstruct_builtin
+    from character_from_photo.inference.photo.person import detect_person
+    from character_from_photo.inference.photo.load import load_photo
     from character_from_photo.texturing.character import texture_character
 
     photo = load_photo(photo_path)
@@ -69,7 +69,7 @@ def preview(photo_path, out_path, size=512):
     ph = np.asarray(Image.fromarray((np.clip(photo.rgb, 0, 1) * 255).astype(np.uint8)).resize((Wph, H)),
                     float) / 255
     posed = rec.texture_sampler_verts(ch)
-    from character_from_photo.inference.camera import scaled_camera
+    from character_from_photo.geometry.camera import scaled_camera
     cam = scaled_camera(rec.camera, Wph, H)
     panels = [ph, render_textured(posed, ch.faces, ch.loop_uvs, ch.texture, cam, H, Wph)]
     Wv = int(0.55 * H)

@@ -10,7 +10,7 @@ thread and the UI share the cache only under a lock; the thread never touches bp
 import os
 import threading
 
-from ..inference import model_registry
+from ..inference.learned import registry as model_registry
 
 CHECKING = "checking…"
 _KEEP = 8  # cached file states (a user switching between a few folders)

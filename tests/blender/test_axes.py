@@ -24,7 +24,7 @@ def test_conversion_is_blenders_own_axis_conversion(addon):
     p = np.random.default_rng(0).normal(size=(5, 3))
     np.testing.assert_allclose(axes.to_blender(p), p @ oracle.T)
     np.testing.assert_allclose(axes.from_blender(axes.to_blender(p)), p)
-    R = _mod(addon, "rigging.rotations").rodrigues(np.random.default_rng(1).normal(size=(4, 3)))
+    R = _mod(addon, "geometry.rotations").rodrigues(np.random.default_rng(1).normal(size=(4, 3)))
     # a rotation converted to Blender's axes rotates converted points the same way
     np.testing.assert_allclose(np.einsum("nij,nj->ni", axes.rotations_to_blender(R), axes.to_blender(p[:4])),
                                axes.to_blender(np.einsum("nij,nj->ni", R, p[:4])), atol=1e-12)
@@ -52,13 +52,13 @@ def test_pose_bone_path_resolves_for_awkward_names(addon, clean_scene):
 @pytest.fixture(scope="module")
 def quoted_character(addon, repo_root):
     """A synthetic SMPL character whose bone names hold a quote and a backslash."""
-    smpl = _mod(addon, "rigging.smpl")
+    smpl = _mod(addon, "rigging.body.smpl")
     unpose = _mod(addon, "rigging.unpose")
     Character = _mod(addon, "rigging.character").Character
     model = smpl.SMPLModel.load(synthetic_smpl.cached_smpl(repo_root / "build" / "test-fixtures")[0])
     rng = np.random.default_rng(5)
     beta = rng.normal(0, 1, 10)
-    R = _mod(addon, "rigging.rotations").rodrigues(rng.normal(0, 0.3, (model.n_joints, 3)))
+    R = _mod(addon, "geometry.rotations").rodrigues(rng.normal(0, 0.3, (model.n_joints, 3)))
     t = np.array([0.1, 0.0, 0.5])
     posed = model.forward(beta, R, t)
     rig = unpose.unpose(model, beta, R, t, posed.verts, model.faces, rest_pose="A")

@@ -16,12 +16,12 @@ def _mod(addon, name):
 
 def _character_from(addon, model, beta, name, body_model):
     """The body itself as the 'clothed' mesh: posed, rigged and un-posed to an A-pose by the core."""
-    skinning = _mod(addon, "rigging.skinning")
+    skinning = _mod(addon, "rigging.body.skinning")
     unpose = _mod(addon, "rigging.unpose")
     Character = _mod(addon, "rigging.character").Character
     rng = np.random.default_rng(21)
     J = model.n_joints
-    R, t = _mod(addon, "rigging.rotations").rodrigues(rng.normal(0, 0.3, (J, 3))), np.array([0.1, 0.0, 0.5])
+    R, t = _mod(addon, "geometry.rotations").rodrigues(rng.normal(0, 0.3, (J, 3))), np.array([0.1, 0.0, 0.5])
     posed = model.forward(beta, R, t)
     rig = unpose.unpose(model, beta, R, t, posed.verts, model.faces, rest_pose="A")
     F, V = len(model.faces), len(posed.verts)
@@ -37,14 +37,14 @@ def _character_from(addon, model, beta, name, body_model):
 
 @pytest.fixture(scope="module")
 def character(addon, repo_root):
-    smpl = _mod(addon, "rigging.smpl")
+    smpl = _mod(addon, "rigging.body.smpl")
     model = smpl.SMPLModel.load(synthetic_smpl.cached_smpl(repo_root / "build" / "test-fixtures")[0])
     return _character_from(addon, model, np.random.default_rng(2).normal(0, 1, 10), "Synth", "smpl")
 
 
 @pytest.fixture(scope="module")
 def anny_character(addon, repo_root):
-    anny = _mod(addon, "rigging.anny")
+    anny = _mod(addon, "rigging.body.anny")
     model = anny.load_anny()
     return _character_from(addon, model, model.zero_shape(), "Anny", "anny")
 
@@ -99,7 +99,7 @@ def test_random_pose_matches_numpy_skinning(addon, clean_scene, character):
     assert np.abs(got - build.to_blender(character.rest_verts)).max() > 0.05  # it really moved
 
     # the other direction: our rotations → Blender pose → same deformation
-    Q2 = _mod(addon, "rigging.rotations").rodrigues(rng.normal(0, 0.5, (24, 3)))
+    Q2 = _mod(addon, "geometry.rotations").rodrigues(rng.normal(0, 0.5, (24, 3)))
     t2 = np.array([0.3, -0.1, 0.2])
     build.pose_armature(arm, character.joint_names, Q2, t2)
     dg.update()

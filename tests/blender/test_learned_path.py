@@ -19,13 +19,13 @@ def _mod(addon, name):
 
 @pytest.fixture(scope="module")
 def learned(addon, repo_root, tmp_path_factory):
-    smpl = _mod(addon, "rigging.smpl")
+    smpl = _mod(addon, "rigging.body.smpl")
     model = smpl.SMPLModel.load(synthetic_smpl.cached_smpl(repo_root / "build" / "test-fixtures")[0])
-    hmr, pifu = _mod(addon, "inference.hmr"), _mod(addon, "inference.pifu")
-    scene = S.learned_scene(model, _mod(addon, "rigging.rotations").rodrigues,
-                            str(tmp_path_factory.mktemp("standins")), _mod(addon, "inference.photo").Photo,
+    hmr, pifu = _mod(addon, "inference.learned.hmr"), _mod(addon, "inference.learned.pifu")
+    scene = S.learned_scene(model, _mod(addon, "geometry.rotations").rodrigues,
+                            str(tmp_path_factory.mktemp("standins")), _mod(addon, "inference.photo.load").Photo,
                             lambda m: hmr.crop_to_crop(hmr.spin_box(m), pifu.person_box(m)))
-    return _mod(addon, "inference.learned_path").reconstruct(scene.photo, scene.folder, model, resolution=64,
+    return _mod(addon, "inference.learned.path").reconstruct(scene.photo, scene.folder, model, resolution=64,
                                                              name="Learned")
 
 

@@ -12,7 +12,7 @@ import pytest
 
 @pytest.fixture
 def status(addon, monkeypatch):
-    registry = importlib.import_module(addon.__name__ + ".inference.model_registry")
+    registry = importlib.import_module(addon.__name__ + ".inference.learned.registry")
     prefs_mod = importlib.import_module(addon.__name__ + ".ui.preferences")
     calls = []
     real = registry.check_onnx_contract

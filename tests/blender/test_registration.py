@@ -58,7 +58,7 @@ def test_add_operator_rejects_bad_files_and_leaves_the_scene(clean_scene, tmp_pa
 
 def test_preferences_status_names_a_damaged_model(addon, tmp_path):
     prefs_mod = importlib.import_module(addon.__name__ + ".ui.preferences")
-    registry = importlib.import_module(addon.__name__ + ".inference.model_registry")
+    registry = importlib.import_module(addon.__name__ + ".inference.learned.registry")
     spec = registry.LEARNED_MODELS[0]
     (tmp_path / spec.filename).write_bytes(b"not an onnx file")
     prefs = prefs_mod.get_preferences()

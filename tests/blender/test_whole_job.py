@@ -221,7 +221,7 @@ def test_learned_path_without_models_fails_clearly(tmp_path, rendered_photos):
 def test_mismatched_learned_model_is_named(tmp_path, addon, rendered_photos):
     import importlib
 
-    registry = importlib.import_module(addon.__name__ + ".inference.model_registry")
+    registry = importlib.import_module(addon.__name__ + ".inference.learned.registry")
     models = tmp_path / "models"
     models.mkdir()
     bad = registry.LEARNED_MODELS[0].filename

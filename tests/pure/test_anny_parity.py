@@ -12,7 +12,7 @@ import pytest
 
 from character_from_photo.errors import AssetError, ModelError
 from character_from_photo import asset_files as assets
-from character_from_photo.rigging.anny import ANNY_FROM_OURS, PHENOTYPES, load_anny
+from character_from_photo.rigging.body.anny import ANNY_FROM_OURS, PHENOTYPES, load_anny
 
 TOL = 1e-5
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from character_from_photo.texturing import bake
-from character_from_photo.texturing.colour import linear_to_srgb, linear_to_srgb8, srgb_to_linear
+from character_from_photo.geometry.colour import linear_to_srgb, linear_to_srgb8, srgb_to_linear
 
 MIB = 1 << 20
 

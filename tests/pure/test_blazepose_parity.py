@@ -11,8 +11,8 @@ pytestmark = pytest.mark.oracle
 pytest.importorskip("tflite_runtime")  # the TFLite interpreter: Python 3.11 tier only
 
 from blazepose_reference import TFLiteBlazePose, reference_tflite  # noqa: E402
-from character_from_photo.inference import blazepose as bp  # noqa: E402
-from character_from_photo.inference import crops, person  # noqa: E402
+from character_from_photo.inference.photo import blazepose as bp  # noqa: E402
+from character_from_photo.inference.photo import crops, person  # noqa: E402
 
 from photo_fixture import rendered_photos  # noqa: F401  (session fixture: tests/fixtures/photo_fixture.py)
 
@@ -77,7 +77,7 @@ def test_decoding_matches_raw_tflite(models):
 
 def test_onnx_matches_tflite_on_rendered_photos(models, rendered_photos):  # noqa: F811
     onnx_model, ref = models
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.inference.photo.load import load_photo
 
     for item in rendered_photos:
         ph = load_photo(str(item["photo"]))

@@ -16,13 +16,13 @@ import pytest
 
 import render_people as rp
 from builtin_eval import aligned_chamfer, polygon_silhouette, zbuffer_raster
-from character_from_photo.inference import raster
-from character_from_photo.inference.camera import project
-from character_from_photo.inference.builtin_path import reconstruct_builtin
-from character_from_photo.inference.builtin_surface import vertex_normals
-from character_from_photo.inference.person import detect_person
-from character_from_photo.inference.photo import Photo
-from character_from_photo.rigging.anny import load_anny
+from character_from_photo.geometry import raster
+from character_from_photo.geometry.camera import project
+from character_from_photo.inference.builtin.path import reconstruct_builtin
+from character_from_photo.inference.builtin.surface import vertex_normals
+from character_from_photo.inference.photo.person import detect_person
+from character_from_photo.inference.photo.load import Photo
+from character_from_photo.rigging.body.anny import load_anny
 
 CASES = [
     dict(name="phone_26mm_yaw45", pose="walking", size=(768, 1024), yaw=45.0, lens=26.0, fill=0.85,

@@ -1,4 +1,4 @@
-"""Built-in path, body fit (inference/body_fit.py, anny_eval.py, raster.py).
+"""Built-in path, body fit (inference/builtin/fit.py, anny_eval.py, raster.py).
 
 Oracles: analytic areas for the rasteriser; a known Anny pose/shape projected through a known camera (exact
 landmarks) for the optimiser; the rendered-photo fixture's ground truth (Blender render, Anny's COCO regressor on the
@@ -8,10 +8,11 @@ true mesh projected with the true camera) for the fit on real BlazePose output.
 import numpy as np
 import pytest
 
-from character_from_photo.inference import body_fit, raster
-from character_from_photo.inference.camera import default_camera, project
-from character_from_photo.rigging.rotations import mat_to_aa, rodrigues, swing
-from character_from_photo.rigging.anny import load_anny
+from character_from_photo.inference.builtin import fit as body_fit
+from character_from_photo.geometry import raster
+from character_from_photo.geometry.camera import default_camera, project
+from character_from_photo.geometry.rotations import mat_to_aa, rodrigues, swing
+from character_from_photo.rigging.body.anny import load_anny
 
 
 class _Person:
@@ -105,7 +106,7 @@ def _oracle_person(oracle, model, seed):
     BLAZEPOSE_ON_ANNY, the mask filled triangle by triangle by skimage (builtin_eval.polygon_silhouette)."""
     import torch
     from builtin_eval import polygon_silhouette
-    from character_from_photo.rigging.anny import ANNY_FROM_OURS, PHENOTYPES
+    from character_from_photo.rigging.body.anny import ANNY_FROM_OURS, PHENOTYPES
 
     body, regressor = oracle
     rng = np.random.default_rng(seed)
@@ -237,7 +238,7 @@ def test_fit_is_robust_to_invisible_landmarks():
 
 @pytest.fixture(scope="module")
 def fitted(rendered_photos):
-    from character_from_photo.inference.person import detect_person
+    from character_from_photo.inference.photo.person import detect_person
 
     model = load_anny()
     out = []

@@ -1,4 +1,4 @@
-"""Loose garments as one surface (inference/garment.py), on the fixture renders that wear real cloth meshes: a skirt
+"""Loose garments as one surface (inference/builtin/garment.py), on the fixture renders that wear real cloth meshes: a skirt
 while walking, a long dress standing, a long coat with the arms crossed (tests/fixtures/render_people.py).
 
 The truth is the render's own meshes (body and cloth, in the true camera); the silhouette is scan-converted by
@@ -12,11 +12,12 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from builtin_eval import aligned_chamfer, gt_in_camera_frame, polygon_silhouette
-from character_from_photo.inference import garment, raster
-from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
-from character_from_photo.inference.person import detect_person
-from character_from_photo.inference.photo import load_photo
-from character_from_photo.rigging.rotations import rodrigues
+from character_from_photo.inference.builtin import garment
+from character_from_photo.geometry import raster
+from character_from_photo.inference.builtin.path import character_from_builtin, reconstruct_builtin
+from character_from_photo.inference.photo.person import detect_person
+from character_from_photo.inference.photo.load import load_photo
+from character_from_photo.geometry.rotations import rodrigues
 from character_from_photo.rigging.unpose import repose
 
 LOOSE = ("walking_slim_skirt", "standing_long_dress", "arms_crossed_coat")

@@ -1,4 +1,4 @@
-"""Built-in path end to end on the rendered-photo fixture (inference/builtin_path.py, builtin_surface.py,
+"""Built-in path end to end on the rendered-photo fixture (inference/builtin/path.py, builtin_surface.py,
 builtin_texture.py): photo → person stage → Anny fit → clothed surface → colours → bake → Character.
 
 Oracles are the fixture's ground truth (Blender render: photo, mask; the true posed mesh and camera) and
@@ -10,11 +10,11 @@ closest-point search, and a similarity alignment written here (Umeyama) for the 
 import numpy as np
 import pytest
 
-from character_from_photo.inference import raster
-from character_from_photo.inference.camera import project
-from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
-from character_from_photo.inference.person import detect_person
-from character_from_photo.inference.photo import load_photo
+from character_from_photo.geometry import raster
+from character_from_photo.geometry.camera import project
+from character_from_photo.inference.builtin.path import character_from_builtin, reconstruct_builtin
+from character_from_photo.inference.photo.person import detect_person
+from character_from_photo.inference.photo.load import load_photo
 from builtin_eval import (aligned_chamfer, gt_in_camera_frame, heldout_psnr, polygon_silhouette,
                           reconstruction_in_body_frame, render_vertex_colours)
 
@@ -36,7 +36,7 @@ def render_colours(verts, faces, colour_fn, camera, H, W):
     """Camera-frame mesh coloured per pixel by ``colour_fn(pos, nrm, face_vertices, bary)``, rasterised by
     builtin_eval's independent z-buffer (not raster.rasterize)."""
     from builtin_eval import zbuffer_raster
-    from character_from_photo.inference.builtin_surface import vertex_normals
+    from character_from_photo.inference.builtin.surface import vertex_normals
 
     uv, z = project(verts, camera)
     fid, bary = zbuffer_raster(uv, z, faces, H, W)

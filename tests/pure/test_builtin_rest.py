@@ -1,4 +1,4 @@
-"""Built-in path, the character's REST mesh (inference/builtin_path.py → rigging/unpose.py) against the ground truth.
+"""Built-in path, the character's REST mesh (inference/builtin/path.py → rigging/unpose.py) against the ground truth.
 
 What an artist sees and what the armature deforms is ``Character.rest_verts``. On the rendered photos the truth is
 known: Anny shaped with the fixture's phenotypes and posed into the same A rest pose (``rigging.unpose``'s
@@ -26,9 +26,9 @@ Thresholds, and why:
 import numpy as np
 import pytest
 
-from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
-from character_from_photo.inference.person import detect_person
-from character_from_photo.inference.photo import load_photo
+from character_from_photo.inference.builtin.path import character_from_builtin, reconstruct_builtin
+from character_from_photo.inference.photo.person import detect_person
+from character_from_photo.inference.photo.load import load_photo
 from character_from_photo.rigging.unpose import rest_pose_rotations
 from builtin_eval import umeyama  # tests/fixtures: the similarity fit the other built-in checks use
 
@@ -132,10 +132,10 @@ def test_rest_mesh_limbs_follow_their_bones(characters):
 def test_refine_limbs_recovers_known_limb_rotations():
     """Synthetic oracle: the body posed with known thigh / forearm rotations is the target surface; starting from
     the unrotated limbs, ``refine_limbs`` turns them back to within a degree or two."""
-    from character_from_photo.inference import body_fit, limb_refine
-    from character_from_photo.inference.camera import default_camera
-    from character_from_photo.rigging.anny import load_anny
-    from character_from_photo.rigging.rotations import rodrigues
+    from character_from_photo.inference.builtin import fit as body_fit, limb_refine
+    from character_from_photo.geometry.camera import default_camera
+    from character_from_photo.rigging.body.anny import load_anny
+    from character_from_photo.geometry.rotations import rodrigues
 
     model = load_anny()
     J = model.n_joints

@@ -1,15 +1,15 @@
-"""Built-in path, clothed surface (inference/builtin_surface.py) on a synthetic loose garment: the true body's
+"""Built-in path, clothed surface (inference/builtin/surface.py) on a synthetic loose garment: the true body's
 silhouette dilated (a coat) is the mask. The oracles are the mask itself (IoU measured with skimage's polygon fill,
 not the module's raster) and the geometry of the body (which way is front/back)."""
 
 import numpy as np
 from scipy.ndimage import binary_dilation
 
-from character_from_photo.inference import raster
-from character_from_photo.inference.camera import default_camera, project
-from character_from_photo.inference.builtin_path import rigid_features
-from character_from_photo.inference.builtin_surface import shape_surface, vertex_normals
-from character_from_photo.rigging.anny import load_anny
+from character_from_photo.geometry import raster
+from character_from_photo.geometry.camera import default_camera, project
+from character_from_photo.inference.builtin.path import rigid_features
+from character_from_photo.inference.builtin.surface import shape_surface, vertex_normals
+from character_from_photo.rigging.body.anny import load_anny
 
 
 def _polygon_silhouette(verts, faces, camera, H, W):

@@ -19,9 +19,9 @@ import pytest
 
 from builtin_eval import opencv_project, zbuffer_raster
 from render_texture_cases import load_cases, own_corners
-from character_from_photo.inference.builtin_path import character_from_builtin, reconstruct_builtin
-from character_from_photo.inference.person import detect_person
-from character_from_photo.inference.photo import load_photo
+from character_from_photo.inference.builtin.path import character_from_builtin, reconstruct_builtin
+from character_from_photo.inference.photo.person import detect_person
+from character_from_photo.inference.photo.load import load_photo
 
 N_POINTS = 120_000
 INTERIOR_M = 0.03   # colour errors are measured this far inside a garment's edge on the true body (the truth's
@@ -66,7 +66,7 @@ def evaluate(it, rec, model):
     from scipy.ndimage import map_coordinates
     from scipy.spatial import cKDTree
     from character_from_photo.pipeline import Options
-    from character_from_photo.rigging.mesh import vertex_normals
+    from character_from_photo.geometry.mesh import vertex_normals
     from character_from_photo.rigging.unpose import rest_pose_rotations
     from character_from_photo.texturing.character import texture_character
 
@@ -112,7 +112,7 @@ def evaluate(it, rec, model):
 
 @pytest.fixture(scope="module")
 def results(cases):
-    from character_from_photo.rigging.anny import load_anny
+    from character_from_photo.rigging.body.anny import load_anny
 
     model = load_anny()
     out = {}
@@ -178,7 +178,7 @@ def test_front_print_is_absent_from_the_back(results):
 def test_no_torso_point_has_the_hand_colour(results):
     """Hands resting on the belly and the chest: in the rest pose no point of the torso (any torso garment) is nearer
     in colour to the gloves than to every other garment, while most of the gloves' front is (the control)."""
-    from character_from_photo.inference import texture_parts as tp
+    from character_from_photo.texturing.photo import parts as tp
 
     r = results["hands_print_hair"]
     k, labels = _classify(r, r["colour"])
@@ -216,7 +216,7 @@ def test_eye_and_mouth_corners_land_on_the_head_s_own(results):
     head's height is the true crown-to-chin extent in pixels."""
     from scipy.ndimage import map_coordinates
     from character_from_photo.pipeline import Options
-    from character_from_photo.rigging.mesh import vertex_normals
+    from character_from_photo.geometry.mesh import vertex_normals
     from character_from_photo.texturing.character import texture_character
 
     o = Options()
@@ -275,8 +275,8 @@ def test_eye_and_mouth_corners_land_on_the_head_s_own(results):
 @pytest.mark.oracle
 def test_the_face_alignment_uses_the_head_sown_corners():
     """The product's facial feature vertices (texture_face.FEATURES) are the corners the segmentation gives."""
-    from character_from_photo.inference.texture_face import FEATURES
-    from character_from_photo.rigging.anny import load_anny
+    from character_from_photo.texturing.photo.face import FEATURES
+    from character_from_photo.rigging.body.anny import load_anny
 
     corners, _, _ = own_corners(load_anny())
     by_name = {f[0]: f[1] for f in FEATURES}

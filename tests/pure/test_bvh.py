@@ -14,7 +14,8 @@ import pytest
 import bvh_writer as W
 import mocap_oracle as O
 from character_from_photo.errors import InputError
-from character_from_photo.rigging import bone_roles, bvh, retarget, skinning
+from character_from_photo.rigging.motion import bone_roles, bvh, retarget
+from character_from_photo.rigging.body import skinning
 
 TARGET_ROLES = W.TARGET_ROLES
 

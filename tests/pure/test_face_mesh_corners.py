@@ -1,4 +1,4 @@
-"""The face mesh stage (inference/face_mesh.py) on rendered photos with known truth (tests/fixtures/
+"""The face mesh stage (inference/photo/face_mesh.py) on rendered photos with known truth (tests/fixtures/
 render_texture_cases.py); its parity with mediapipe's TFLite model is test_face_mesh_parity.py (Python 3.11 tier).
 
 Must show: the eye and mouth corners the stage finds in photo pixels lie within 9 % of the face's size (outer eye
@@ -8,16 +8,16 @@ corner to the other side's mouth corner, about 7 cm) of the true corners project
 import numpy as np
 import pytest
 
-from character_from_photo.inference import face_mesh as fm
+from character_from_photo.inference.photo import face_mesh as fm
 
 pytestmark = pytest.mark.oracle   # the true corners come from the anny package's segmentation (Python 3.11 tier)
 
 
 def test_the_face_mesh_finds_the_eye_and_mouth_corners():
     from builtin_eval import opencv_project
-    from character_from_photo.inference.person import detect_person
-    from character_from_photo.inference.photo import load_photo
-    from character_from_photo.rigging.anny import load_anny
+    from character_from_photo.inference.photo.person import detect_person
+    from character_from_photo.inference.photo.load import load_photo
+    from character_from_photo.rigging.body.anny import load_anny
     from render_texture_cases import load_cases, own_corners
 
     corners, _, _ = own_corners(load_anny())

@@ -11,7 +11,7 @@ pytestmark = pytest.mark.oracle
 pytest.importorskip("tflite_runtime")  # the TFLite interpreter: Python 3.11 tier only
 
 from blazepose_reference import TFLiteBlazePose, reference_tflite  # noqa: E402
-from character_from_photo.inference import face_mesh as fm  # noqa: E402
+from character_from_photo.inference.photo import face_mesh as fm  # noqa: E402
 
 POINT_TOL_PX = 0.05
 FLAG_TOL = 1e-3
@@ -45,8 +45,8 @@ def texture_cases():
 
 
 def test_onnx_matches_tflite_on_face_crops(models, texture_cases):
-    from character_from_photo.inference.person import detect_person
-    from character_from_photo.inference.photo import load_photo
+    from character_from_photo.inference.photo.person import detect_person
+    from character_from_photo.inference.photo.load import load_photo
 
     model, ref = models
     for name, it in texture_cases.items():

@@ -14,9 +14,9 @@ pytestmark = pytest.mark.oracle
 torch = pytest.importorskip("torch")
 pytest.importorskip("onnx")
 
-from character_from_photo.inference import model_registry as registry  # noqa: E402
-from character_from_photo.inference.hmr import HMR  # noqa: E402
-from character_from_photo.inference.pifu import PIFu  # noqa: E402
+from character_from_photo.inference.learned import registry as registry  # noqa: E402
+from character_from_photo.inference.learned.hmr import HMR  # noqa: E402
+from character_from_photo.inference.learned.pifu import PIFu  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 TOOLS = ROOT / "tools"

@@ -20,11 +20,11 @@ import pytest
 torch = pytest.importorskip("torch")
 onnx = pytest.importorskip("onnx")
 
-from character_from_photo.inference import hmr as hmr_mod  # noqa: E402
-from character_from_photo.inference import pifu as pifu_mod  # noqa: E402
-from character_from_photo.inference.hmr import HMR  # noqa: E402
-from character_from_photo.inference.photo import load_photo  # noqa: E402
-from character_from_photo.inference.pifu import PIFu  # noqa: E402
+from character_from_photo.inference.learned import hmr as hmr_mod  # noqa: E402
+from character_from_photo.inference.learned import pifu as pifu_mod  # noqa: E402
+from character_from_photo.inference.learned.hmr import HMR  # noqa: E402
+from character_from_photo.inference.photo.load import load_photo  # noqa: E402
+from character_from_photo.inference.learned.pifu import PIFu  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 TOOLS = ROOT / "tools"

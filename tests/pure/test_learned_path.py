@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from character_from_photo.errors import InputError
-from character_from_photo.inference import hmr, learned_path, pifu
-from character_from_photo.inference.photo import Photo
-from character_from_photo.rigging import smpl, unpose
-from character_from_photo.rigging.rotations import rodrigues
+from character_from_photo.inference.learned import hmr, path as learned_path, pifu
+from character_from_photo.inference.photo.load import Photo
+from character_from_photo.rigging.body import smpl
+from character_from_photo.rigging import unpose
+from character_from_photo.geometry.rotations import rodrigues
 
 pytest.importorskip("onnx")
 import learned_standins as S  # noqa: E402  (tests/fixtures)

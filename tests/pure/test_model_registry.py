@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from character_from_photo.errors import ModelError
-from character_from_photo.inference import model_registry as registry
-from character_from_photo.inference import surface
-from character_from_photo.inference.pifu import PIFu
+from character_from_photo.inference.learned import registry as registry
+from character_from_photo.inference.learned import isosurface as surface
+from character_from_photo.inference.learned.pifu import PIFu
 
 onnx = pytest.importorskip("onnx")
 import learned_standins as S  # noqa: E402  (tests/fixtures)

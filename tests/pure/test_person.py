@@ -1,4 +1,4 @@
-"""The person stage (inference/person.py): accuracy on rendered photos against their ground truth, and
+"""The person stage (inference/photo/person.py): accuracy on rendered photos against their ground truth, and
 each kind of bad input."""
 
 import os
@@ -11,8 +11,8 @@ import pytest
 from PIL import Image
 
 from character_from_photo.errors import InputError, NoPersonError
-from character_from_photo.inference import blazepose as bp
-from character_from_photo.inference import person
+from character_from_photo.inference.photo import blazepose as bp
+from character_from_photo.inference.photo import person
 
 from photo_fixture import rendered_photos  # noqa: F401  (session fixture: tests/fixtures/photo_fixture.py)
 

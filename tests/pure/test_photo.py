@@ -5,7 +5,7 @@ import pytest
 from PIL import Image
 
 from character_from_photo.errors import InputError
-from character_from_photo.inference.photo import load_photo
+from character_from_photo.inference.photo.load import load_photo
 
 
 def _person_rgba(w=200, h=300):

@@ -1,4 +1,4 @@
-"""The self-check (inference/quality.py): good fixture characters pass with no warning; characters broken the ways
+"""The self-check (inference/checks/quality.py): good fixture characters pass with no warning; characters broken the ways
 real photos break them (spikes, a torn limb, a garment blown apart, a limb un-posed with the wrong bone's weights)
 are graded below "good" with a warning that names the broken part; its measurements agree with independent ones."""
 
@@ -8,11 +8,12 @@ import re
 import numpy as np
 import pytest
 
-from character_from_photo.inference import builtin_path, quality
-from character_from_photo.inference.person import detect_person
-from character_from_photo.inference.photo import load_photo
-from character_from_photo.rigging import skinning
-from character_from_photo.rigging.mesh import vertex_normals
+from character_from_photo.inference.builtin import path as builtin_path
+from character_from_photo.inference.checks import quality
+from character_from_photo.inference.photo.person import detect_person
+from character_from_photo.inference.photo.load import load_photo
+from character_from_photo.rigging.body import skinning
+from character_from_photo.geometry.mesh import vertex_normals
 from character_from_photo.rigging.unpose import character_transforms
 
 from builtin_eval import polygon_silhouette

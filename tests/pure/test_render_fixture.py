@@ -3,7 +3,7 @@
 import numpy as np
 from PIL import Image
 
-from character_from_photo.rigging.anny import load_anny
+from character_from_photo.rigging.body.anny import load_anny
 
 
 def _project(cam, X):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from character_from_photo.errors import ModelError
-from character_from_photo.rigging import skinning, smpl
-from character_from_photo.rigging.rotations import rodrigues
+from character_from_photo.rigging.body import skinning, smpl
+from character_from_photo.geometry.rotations import rodrigues
 
 import synthetic_smpl
 
@@ -139,7 +139,7 @@ def test_allow_list_is_the_documented_globals(smpl_file):
 
 @pytest.mark.parametrize("name", sorted(set(smpl.OFFICIAL_GLOBALS) | set(smpl.VARIANT_GLOBALS)))
 def test_each_documented_global_is_admitted(name):
-    from character_from_photo.rigging.safe_pickle import RestrictedUnpickler
+    from character_from_photo.rigging.body.safe_pickle import RestrictedUnpickler
     import io
 
     found = RestrictedUnpickler(io.BytesIO(b""), smpl._allowed_globals(), "SMPL model file").find_class(*name)
@@ -155,7 +155,7 @@ def test_each_documented_global_is_admitted(name):
 ])
 def test_any_other_global_is_refused(name):
     """A pickle naming any global outside the list is refused before the name is imported."""
-    from character_from_photo.rigging.safe_pickle import restricted_loads
+    from character_from_photo.rigging.body.safe_pickle import restricted_loads
 
     data = b"\x80\x02c" + f"{name[0]}\n{name[1]}\n".encode() + b"."
     assert _globals_in(data) == {name}

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from character_from_photo.errors import ModelError
-from character_from_photo.inference import model_registry as registry
-from character_from_photo.inference import surface
+from character_from_photo.inference.learned import registry as registry
+from character_from_photo.inference.learned import isosurface as surface
 
 pytest.importorskip("onnx")
 import learned_standins as S  # noqa: E402  (tests/fixtures)

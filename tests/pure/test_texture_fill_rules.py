@@ -1,10 +1,10 @@
-"""Rules of the back fill (inference/texture_fill.py) on synthetic parts whose right answer is known by construction:
+"""Rules of the back fill (texturing/photo/fill.py) on synthetic parts whose right answer is known by construction:
 front features between one garment are not garments of their own; bare arms beside a shirt are not the shirt."""
 
 import numpy as np
 
-from character_from_photo.inference import texture_fill as tf
-from character_from_photo.inference.texture_parts import HEAD, PARTS, TORSO
+from character_from_photo.texturing.photo import fill as tf
+from character_from_photo.texturing.photo.parts import HEAD, PARTS, TORSO
 
 BLUE, RED, WHITE = np.array([0.25, 0.45, 0.7]), np.array([0.8, 0.15, 0.15]), np.array([0.92, 0.92, 0.92])
 SHIRT, BELT, TROUSERS = np.array([0.9, 0.9, 0.85]), np.array([0.35, 0.2, 0.1]), np.array([0.1, 0.1, 0.3])
@@ -50,7 +50,7 @@ def _cylinder(n_rings=30, n_around=48, radius=0.15, height=0.6, depth=3.0):
     """A torso-like cylinder in the camera frame (camera at the origin, the part's axis upright at ``depth``), a
     small head-like ring facing the camera above it and an arm-like ring beside it: (verts, parts, axes, normals,
     azimuths)."""
-    from character_from_photo.inference.texture_parts import PART_INDEX
+    from character_from_photo.texturing.photo.parts import PART_INDEX
 
     a = np.linspace(-np.pi, np.pi, n_around, endpoint=False)
     y = np.linspace(0.0, height, n_rings)
@@ -97,8 +97,8 @@ def test_a_face_beside_a_hand_is_not_the_hand_by_its_colour():
     """The photo's hand a little beyond the fitted hand is found by its colour on a shirt (the hand's skin on the
     shirt's blue), but not on a face, which is skin too (``texture_visibility.SHARED_FRAC``): there the colour
     cannot tell the hand from what is behind it, and the face keeps its photo colours."""
-    from character_from_photo.inference import texture_visibility as tv
-    from character_from_photo.inference.texture_parts import PART_INDEX
+    from character_from_photo.texturing.photo import visibility as tv
+    from character_from_photo.texturing.photo.parts import PART_INDEX
 
     hand = PART_INDEX["hand.R"]
     H = W = 64

@@ -1,12 +1,12 @@
-"""Highlights and hard shadows damped before baking (inference/texture_light.py), on images with known truth: a
+"""Highlights and hard shadows damped before baking (texturing/photo/light.py), on images with known truth: a
 garment of one diffuse colour with a soft white specular highlight (light added equally to the three linear
 channels, as the dichromatic model has it) and a hard shadow (its colour scaled down), beside features that must
 stay: a red print on a white shirt, a dark eye on a face."""
 
 import numpy as np
 
-from character_from_photo.inference.texture_light import LightDamping
-from character_from_photo.texturing.colour import linear_to_srgb, srgb_to_linear
+from character_from_photo.texturing.photo.light import LightDamping
+from character_from_photo.geometry.colour import linear_to_srgb, srgb_to_linear
 
 H = W = 400
 

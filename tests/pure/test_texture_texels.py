@@ -1,4 +1,4 @@
-"""The fill between vertices (inference/texture_texels.py): a step between two garments stays sharp between
+"""The fill between vertices (texturing/photo/texels.py): a step between two garments stays sharp between
 vertices 3 cm apart, a gradient within one garment stays a gradient, on the mesh itself and on another mesh of the
 same surface (as after decimation). The oracle is the analytic colour of each texel's height (its UV row on a flat
 strip), against the real bake (texturing.bake.bake_sampler); the plain vertex-colour bake is the control that blurs."""
@@ -6,9 +6,9 @@ strip), against the real bake (texturing.bake.bake_sampler); the plain vertex-co
 import numpy as np
 import pytest
 
-from character_from_photo.inference import texture_fill as tf
-from character_from_photo.inference.texture_parts import TORSO
-from character_from_photo.inference.texture_texels import TexelFill
+from character_from_photo.texturing.photo import fill as tf
+from character_from_photo.texturing.photo.parts import TORSO
+from character_from_photo.texturing.photo.texels import TexelFill
 from character_from_photo.texturing import bake
 
 SIZE = 256

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from character_from_photo.rigging import skinning, smpl, unpose, weights
-from character_from_photo.rigging.rotations import rodrigues
+from character_from_photo.rigging.body import skinning, smpl
+from character_from_photo.rigging import unpose, weights
+from character_from_photo.geometry.rotations import rodrigues
 
 import synthetic_smpl
 from surface_distance import clothing_kept, distance_to_surface, quantiles_mm
@@ -115,7 +116,7 @@ def test_relative_rotations_compose(model):
 
 
 def test_anny_rest_poses_and_unposing(repo_root):
-    from character_from_photo.rigging import anny
+    from character_from_photo.rigging.body import anny
 
     model = anny.load_anny()
     shape = model.zero_shape()

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from character_from_photo.rigging import unpose
-from character_from_photo.rigging.anny import load_anny
-from character_from_photo.rigging.mesh import vertex_normals
-from character_from_photo.rigging.rotations import rodrigues
+from character_from_photo.rigging.body.anny import load_anny
+from character_from_photo.geometry.mesh import vertex_normals
+from character_from_photo.geometry.rotations import rodrigues
 from character_from_photo.rigging.weights import transfer_weights
 
 

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from character_from_photo.rigging import skinning, smpl, weights
-from character_from_photo.rigging.rotations import rodrigues
+from character_from_photo.rigging.body import skinning, smpl
+from character_from_photo.rigging import weights
+from character_from_photo.geometry.rotations import rodrigues
 
 import synthetic_smpl
 

@@ -1,0 +1,1 @@
+"""General geometry and image maths shared by every stage (numpy/scipy, bpy-free)."""

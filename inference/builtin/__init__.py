@@ -1,0 +1,1 @@
+"""The built-in reconstruction: Anny fitted to BlazePose, the clothed surface, garments."""

@@ -1,0 +1,1 @@
+"""The self-check: the finished character measured against the photo, and its verdict."""

@@ -1,0 +1,467 @@
+"""Self-check of a finished character: numbers, warnings that name body parts, and a verdict.
+
+``assess(character, mask=..., landmarks2d=..., visibility=...)`` measures a ``rigging.character.Character``
+(any path: built-in or learned) and returns a plain dict for ``report.json``::
+
+    {"verdict": "good" | "usable" | "poor", "numbers": {...}, "checks": {name: {...}}, "warnings": [...]}
+
+What it measures, and why each check exists (each failure seen on real photos):
+
+- **Rest pose vs the skeleton**: every vertex's distance to the nearest deform bone (the segment from a
+  bone's head to its tail). Un-posing divides by each vertex's blended transform; where the weights mix
+  bones that the photo pose turned far apart (arms crossed over a coat, hands in pockets) that transform is
+  nearly singular and the vertex flies off: 2–4 m spikes, exploded sheets. ``far_pct`` is the share of
+  vertices farther than 30 cm from every bone.
+- **Edges**: the 99.9th-percentile and the longest edge of the rest mesh, edges stretched in the rest pose
+  against the photo-pose mesh (the character re-posed by its own skin into the photo), and edges over 15 cm
+  that tear a limb off.
+- **Spikes**: vertices that stick out of their one-ring in the rest pose far more than in the photo pose (or
+  more than 15 cm whatever the photo pose shows), and how far the worst one sticks out.
+- **Width**: the rest mesh's left–right extent over its skeleton's (a garment blown sideways).
+- **Silhouette**: IoU of the photo-pose character seen through the photo camera against the person mask.
+- **Fit residuals**: the photo-pose joints projected through the camera against the person's landmarks
+  (% of the person's height: the mean and the worst joint), and the fit's own mean landmark error when given.
+- **Texture coverage**: the share of the surface the photo shows (the built-in path's ``seen_fraction``): a
+  side view leaves the front and back to be filled in.
+- **Estimated parts**: body parts that were outside the photo and estimated cap the verdict at "usable".
+
+Every failed check gives a warning naming the body parts it concerns ("left forearm", "torso", …): a vertex
+belongs to its dominant bone's part unless, in the photo pose, it lies far nearer another bone (its weights may
+be what is wrong). The verdict is the worst of the checks: each has a limit for
+``good`` and one for ``usable``; beyond that it is ``poor``. bpy-free, vectorised; ~0.1 s for 20 k vertices.
+"""
+
+import re
+
+import numpy as np
+
+VERDICTS = ("poor", "usable", "good")
+FAR_M = 0.30            # "far from every bone" (issue 16's gate counts these)
+STRETCH_RATIO = 3.0     # a rest edge this many times its photo-pose length is stretched …
+STRETCH_MIN_M = 0.03    # … when it is also at least this long
+LONG_EDGE_M = 0.15      # an edge this long in the rest pose tears the surface
+SPIKE_M = 0.05          # a vertex this far out of its one-ring …
+SPIKE_FACTOR = 4.0      # … and this many times farther than in the photo pose, is a spike
+SPIKE_ANY_M = 0.15      # this far out of its one-ring, a vertex is a spike whatever the photo pose shows
+RENDER_SIDE = 384       # long side of the silhouette raster
+
+# name: (direction, good limit, usable limit). "max": value ≤ limit passes; "min": value ≥ limit passes.
+LIMITS = {
+    "far_pct": ("max", 0.5, 2.0),
+    "max_bone_distance_m": ("max", 0.45, 1.0),
+    "edge_p999_m": ("max", 0.08, 0.20),
+    "long_edges": ("max", 10, 150),
+    "max_edge_m": ("max", 0.15, 0.30),
+    "stretched_pct": ("max", 0.3, 2.0),
+    "spikes": ("max", 5, 100),
+    "spike_height_m": ("max", 0.10, 0.30),
+    "width_ratio": ("max", 1.35, 1.6),
+    "silhouette_iou": ("min", 0.85, 0.6),
+    "landmark_error_pct": ("max", 4.0, 8.0),
+    "worst_landmark_pct": ("max", 6.0, 12.0),
+    "fit_reproj_pct": ("max", 3.0, 6.0),
+    "seen_pct": ("min", 20.0, 10.0),
+}
+# The limits were set against the contact sheets of the real photos in ../shared/photos (see the report of
+# issue 14): "good" passes issue 16's gates (0.5 % far vertices, 8 cm edges, 1.35× width) and shows no flaw one
+# notices; "usable" has flaws one notices but that leave a character (webbing between the feet, a flap of
+# coat); "poor" has spikes, sheets blown apart, limbs torn off.
+
+# BlazePose landmark index → joint names (bone heads) of the rigs we build: Anny/MPFB2, SMPL.
+_LANDMARK_JOINTS = {
+    11: ("upperarm01.L", "left_shoulder"), 12: ("upperarm01.R", "right_shoulder"),
+    13: ("lowerarm01.L", "left_elbow"), 14: ("lowerarm01.R", "right_elbow"),
+    15: ("wrist.L", "left_wrist"), 16: ("wrist.R", "right_wrist"),
+    23: ("upperleg01.L", "left_hip"), 24: ("upperleg01.R", "right_hip"),
+    25: ("lowerleg01.L", "left_knee"), 26: ("lowerleg01.R", "right_knee"),
+    27: ("foot.L", "left_ankle"), 28: ("foot.R", "right_ankle"),
+}
+_LANDMARK_PART = {11: "left shoulder", 12: "right shoulder", 13: "left elbow", 14: "right elbow",
+                  15: "left wrist", 16: "right wrist", 23: "left hip", 24: "right hip", 25: "left knee",
+                  26: "right knee", 27: "left ankle", 28: "right ankle"}
+
+# joint-name keyword → body part (first match wins; the bone starting at a joint carries its name)
+_PART_WORDS = (
+    (("toe", "foot", "ankle"), "foot"),
+    (("lowerleg", "knee", "shin", "calf"), "lower leg"),
+    (("upperleg", "thigh", "hip"), "thigh"),
+    (("finger", "metacarpal", "thumb", "index", "pinky", "wrist", "hand"), "hand"),
+    (("lowerarm", "elbow", "forearm"), "forearm"),
+    (("upperarm", "shoulder"), "upper arm"),
+    (("clavicle", "collar"), "shoulder"),
+    (("neck",), "neck"),
+    (("head", "eye", "jaw", "skull"), "head"),
+    (("spine", "chest", "torso", "belly"), "torso"),
+    (("pelvis", "root", "hips"), "hips"),
+)
+
+
+def body_part(joint_name):
+    """A readable body part for a joint/bone name of Anny's (MPFB2) or SMPL's rig: "left forearm", "torso"."""
+    n = joint_name.lower()
+    side = ""
+    if re.search(r"(\.|_)l$", n) or n.startswith("left") or n.startswith("l_"):
+        side = "left "
+    elif re.search(r"(\.|_)r$", n) or n.startswith("right") or n.startswith("r_"):
+        side = "right "
+    for words, part in _PART_WORDS:
+        if any(w in n for w in words):
+            if part in ("hips", "torso", "neck", "head"):
+                return part
+            return side + part
+    return n
+
+
+# ------------------------------------------------------------------------------------------ geometry
+
+
+def unique_edges(faces):
+    """The mesh's edges (E×2, smaller index first), each once."""
+    f = np.asarray(faces, dtype=np.int64)
+    a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    b = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    n = int(hi.max()) + 1 if len(hi) else 1
+    key = np.unique(lo * n + hi)  # one integer key per edge: a 1-D unique is far faster than unique(axis=0)
+    return np.stack([key // n, key % n], axis=1)
+
+
+def bone_segments(character):
+    """(heads B×3, tails B×3, bone index B) of the deform bones: those that carry any skin weight."""
+    from ...rigging.character import default_tails
+
+    joints = np.asarray(character.rest_joints, dtype=np.float64)
+    tails = character.joint_tails
+    if tails is None:
+        tails = default_tails(joints, character.parents)
+    tails = np.asarray(tails, dtype=np.float64)
+    w = np.asarray(character.skin_weights)
+    used = np.unique(np.asarray(character.skin_indices)[w > 0])
+    return joints[used], tails[used], used
+
+
+def distance_to_segments(points, heads, tails, chunk=8192):
+    """Per point: the distance to the nearest segment and its index.
+
+    |p − a − t·d|² with t = clip((p − a)·d / d·d, 0, 1), expanded so that the point–segment products are matrix
+    products (P·Dᵀ, P·Aᵀ): a few BLAS calls for all pairs instead of n×B×3 temporaries."""
+    # float32 keeps a 1 cm distance to ~0.3 mm in a 2 m body and halves the memory traffic
+    p = np.asarray(points, dtype=np.float32)
+    a = np.asarray(heads, dtype=np.float32)
+    d = np.asarray(tails, dtype=np.float32) - a
+    dd = np.maximum(np.einsum("bc,bc->b", d, d), np.float32(1e-12))
+    ad = np.einsum("bc,bc->b", a, d)
+    aa = np.einsum("bc,bc->b", a, a)
+    best = np.empty(len(p))
+    arg = np.empty(len(p), np.int64)
+    for s in range(0, len(p), chunk):
+        q = p[s:s + chunk]
+        pd = q @ d.T - ad                      # (p − a)·d
+        t = np.clip(pd / dd, np.float32(0.0), np.float32(1.0))
+        dist2 = np.einsum("nc,nc->n", q, q)[:, None] - np.float32(2.0) * (q @ a.T) + aa + t * (t * dd - 2 * pd)
+        i = np.argmin(dist2, axis=1)
+        arg[s:s + chunk] = i
+        best[s:s + chunk] = np.sqrt(np.maximum(dist2[np.arange(len(q)), i].astype(np.float64), 0.0))
+    return best, arg
+
+
+def photo_pose_verts(character):
+    """The character posed by its own skin into the photo pose (what un-posing started from)."""
+    from ...rigging.unpose import repose
+
+    if character.photo_pose is None:
+        return None
+    return repose(np.asarray(character.rest_verts, dtype=np.float64), np.asarray(character.skin_indices),
+                  np.asarray(character.skin_weights, dtype=np.float64), character.rest_joints, character.parents,
+                  character.photo_pose, character.photo_translation)
+
+
+def photo_pose_transforms(character):
+    """World transforms (J×4×4) of the joints in the photo pose (a bone's head is its translation)."""
+    from ...rigging.body import skinning
+
+    G, _ = skinning.forward_kinematics(character.photo_pose, character.rest_joints, np.asarray(character.parents),
+                                       character.photo_translation)
+    return G
+
+
+def photo_pose_joints(character):
+    return None if character.photo_pose is None else photo_pose_transforms(character)[:, :3, 3]
+
+
+def project(points, camera):
+    """Photo pixels (N×2) and depth (N) for a pinhole camera dict (``scene/camera.py``'s convention: optional
+    ``R``, ``t`` to OpenCV camera axes; without them the body frame is the camera's, looking down -Z, Y up)."""
+    p = np.asarray(points, dtype=np.float64)
+    R = np.asarray(camera.get("R", np.diag([1.0, -1.0, -1.0])), dtype=np.float64)
+    t = np.asarray(camera.get("t", np.zeros(3)), dtype=np.float64)
+    c = p @ R.T + t  # x right, y down, z forward
+    z = np.maximum(c[:, 2], 1e-6)
+    f = float(camera["focal_px"])
+    cx = float(camera.get("cx", camera["width"] / 2.0))
+    cy = float(camera.get("cy", camera["height"] / 2.0))
+    return np.stack([cx + f * c[:, 0] / z, cy + f * c[:, 1] / z], axis=1), c[:, 2]
+
+
+def _pinhole(camera):
+    return isinstance(camera, dict) and all(k in camera for k in ("focal_px", "width", "height"))
+
+
+# ------------------------------------------------------------------------------------------ wording
+
+
+def _parts_phrase(parts, counts=None, top=3):
+    """'the left forearm, torso and right hand' from part names (most affected first)."""
+    if counts is not None:
+        order = np.argsort(-np.asarray(counts), kind="stable")
+        parts = [parts[i] for i in order]
+    parts = list(dict.fromkeys(parts))[:top]
+    if not parts:
+        return "the body"
+    if len(parts) == 1:
+        return "the " + parts[0]
+    return "the " + ", ".join(parts[:-1]) + " and " + parts[-1]
+
+
+def _group(part_of_items):
+    """(parts, counts) of an array of part names, most frequent first."""
+    if len(part_of_items) == 0:
+        return [], []
+    names, counts = np.unique(np.asarray(part_of_items), return_counts=True)
+    order = np.argsort(-counts, kind="stable")
+    return [str(names[i]) for i in order], [int(counts[i]) for i in order]
+
+
+def estimated_sentence(parts):
+    """'The legs below the knees are outside the photo and were estimated.' for phrases naming body parts."""
+    text = parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
+    plural = len(parts) > 1 or text.split(" ")[1] in ("legs", "arms", "feet", "hands")
+    return (f"{text[0].upper()}{text[1:]} {'are' if plural else 'is'} outside the photo and "
+            f"{'were' if plural else 'was'} estimated.")
+
+
+def _grade(name, value):
+    if value is None:
+        return None
+    kind, good, usable = LIMITS[name]
+    if kind == "max":
+        return "good" if value <= good else "usable" if value <= usable else "poor"
+    return "good" if value >= good else "usable" if value >= usable else "poor"
+
+
+# ------------------------------------------------------------------------------------------ the check
+
+
+def _vertex_parts(character, posed, heads, tails, bones, part_of_joint):
+    """Each vertex's body part: its dominant bone's, unless in the photo pose (where the photo shows the vertex) it
+    lies far nearer another bone, whose part it then takes: the weights may be the very thing that is wrong (a
+    limb un-posed with the torso's weights is still named for the limb)."""
+    w = np.asarray(character.skin_weights, dtype=np.float64)
+    idx = np.asarray(character.skin_indices, dtype=np.int64)
+    dominant = idx[np.arange(len(idx)), np.argmax(w, axis=1)]
+    if posed is None:
+        return part_of_joint[dominant]
+    G = photo_pose_transforms(character)[bones]
+    p_heads = G[:, :3, 3]
+    p_tails = p_heads + np.einsum("bij,bj->bi", G[:, :3, :3], tails - heads)
+    d_near, near = distance_to_segments(posed, p_heads, p_tails)
+    slot = np.full(len(part_of_joint), -1)
+    slot[bones] = np.arange(len(bones))
+    k = slot[dominant]
+    a, d = p_heads[k], p_tails[k] - p_heads[k]
+    t = np.clip(np.einsum("vc,vc->v", posed - a, d) / np.maximum(np.einsum("vc,vc->v", d, d), 1e-12), 0.0, 1.0)
+    d_dom = np.linalg.norm(posed - a - t[:, None] * d, axis=1)
+    own = (d_dom <= 1.5 * d_near + 0.05) | (d_near > 0.15)  # far from every bone in the photo too: its weights
+    return np.where(own, part_of_joint[dominant], part_of_joint[bones[near]])
+
+
+def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=None, estimated=()):
+    """Measure ``character`` and grade it (see the module docstring).
+
+    ``mask``: the person mask (H×W bool, photo pixels) for the silhouette; ``landmarks2d`` (33×2 photo pixels,
+    BlazePose order) and ``visibility`` (33) for the joint residuals; ``fit_numbers``: the reconstruction's
+    numbers (``reproj_pct`` is graded); ``estimated``: sentences naming body parts that were outside the photo.
+    """
+    rest = np.asarray(character.rest_verts, dtype=np.float64)
+    faces = np.asarray(character.faces, dtype=np.int64)
+    names = list(character.joint_names)
+    part_of_joint = np.array([body_part(n) for n in names])
+    heads, tails, bones = bone_segments(character)
+    posed = photo_pose_verts(character)
+    vpart = _vertex_parts(character, posed, heads, tails, bones, part_of_joint)
+    numbers, checks, warnings = {}, {}, []
+
+    def record(name, value, sentence=None):
+        grade = _grade(name, value)
+        checks[name] = {"value": value, "good": LIMITS[name][1], "usable": LIMITS[name][2], "grade": grade}
+        numbers[name] = value
+        if grade in ("usable", "poor") and sentence:
+            checks[name]["warning"] = sentence
+            warnings.append(sentence)
+
+    # -- rest pose vs the skeleton
+    dist, nearest = distance_to_segments(rest, heads, tails)
+    far = dist > FAR_M
+    far_pct = 100.0 * float(far.mean())
+    parts, counts = _group(vpart[far])
+    record("far_pct", round(far_pct, 3),
+           f"Rest pose: {int(far.sum())} vertices ({far_pct:.1f}%) of {_parts_phrase(parts)} lie more than "
+           f"{FAR_M * 100:.0f} cm from every bone (up to {dist.max():.2f} m): spikes or a garment blown apart.")
+    worst = dist > LIMITS["max_bone_distance_m"][1]
+    parts_w, _ = _group(vpart[worst])
+    record("max_bone_distance_m", round(float(dist.max()), 3),
+           f"Rest pose: vertices of {_parts_phrase(parts_w)} reach {dist.max():.2f} m from the skeleton.")
+
+    # -- edges
+    E = unique_edges(faces)
+    rest_len = np.linalg.norm(rest[E[:, 0]] - rest[E[:, 1]], axis=1)
+    epart = vpart[E[:, 0]]
+    p999 = float(np.percentile(rest_len, 99.9)) if len(rest_len) else 0.0
+    long_ = rest_len > LIMITS["edge_p999_m"][1]
+    parts, counts = _group(epart[long_])
+    record("edge_p999_m", round(p999, 4),
+           f"Rest pose: the longest edges ({p999 * 100:.0f} cm at the 99.9th percentile) are on "
+           f"{_parts_phrase(parts)}: the surface is torn or stretched there.")
+    torn = rest_len > LONG_EDGE_M
+    pa, pb = vpart[E[torn, 0]], vpart[E[torn, 1]]
+    parts, counts = _group(np.concatenate([pa, pb]))
+    sentence = (f"Rest pose: {int(torn.sum())} edges longer than {LONG_EDGE_M * 100:.0f} cm (up to "
+                f"{rest_len.max() * 100:.0f} cm) tear {_parts_phrase(parts)} apart.")
+    record("long_edges", int(torn.sum()), sentence)
+    record("max_edge_m", round(float(rest_len.max()), 3) if len(rest_len) else 0.0,
+           None if "warning" in checks["long_edges"] else sentence)
+
+    if posed is not None:
+        posed_len = np.linalg.norm(posed[E[:, 0]] - posed[E[:, 1]], axis=1)
+        ratio = rest_len / np.maximum(posed_len, 1e-6)
+        stretched = (ratio > STRETCH_RATIO) & (rest_len > STRETCH_MIN_M)
+        s_pct = 100.0 * float(stretched.mean()) if len(E) else 0.0
+        parts, counts = _group(np.concatenate([vpart[E[stretched, 0]], vpart[E[stretched, 1]]]))
+        record("stretched_pct", round(s_pct, 3),
+               f"Rest pose: {int(stretched.sum())} edges of {_parts_phrase(parts)} are stretched to over "
+               f"{STRETCH_RATIO:.0f}× their length in the photo pose (un-posing pulled them apart).")
+        numbers["max_stretch"] = round(float(ratio.max()), 2) if len(ratio) else 1.0
+        # spikes: a vertex far out of its one-ring in the rest pose, not in the photo pose
+        from ...rigging.weights import neighbour_mean_operator
+
+        M = neighbour_mean_operator(faces, len(rest))
+        out_rest = np.linalg.norm(rest - M @ rest, axis=1)
+        out_posed = np.linalg.norm(posed - M @ posed, axis=1)
+        # far out of its one-ring in the rest pose and not in the photo pose (un-posing made it), or far out anyway
+        spike = ((out_rest > SPIKE_M) & (out_rest > SPIKE_FACTOR * out_posed)) | (out_rest > SPIKE_ANY_M)
+        parts, counts = _group(vpart[spike])
+        height = float(out_rest[spike].max()) if spike.any() else 0.0
+        sentence = f"Rest pose: {int(spike.sum())} spikes stick out of {_parts_phrase(parts)} (up to {height:.2f} m)."
+        record("spikes", int(spike.sum()), sentence)
+        record("spike_height_m", round(height, 3), None if "warning" in checks["spikes"] else sentence)
+
+    # -- width against the skeleton
+    skel_x = np.concatenate([heads[:, 0], tails[:, 0]])
+    skel_w = float(np.ptp(skel_x))
+    mesh_w = float(np.ptp(rest[:, 0]))
+    ratio_w = mesh_w / max(skel_w, 1e-6)
+    margin = 0.5 * (LIMITS["width_ratio"][1] - 1.0) * skel_w
+    outside = (rest[:, 0] < skel_x.min() - margin) | (rest[:, 0] > skel_x.max() + margin)
+    parts, _ = _group(vpart[outside])
+    record("width_ratio", round(ratio_w, 3),
+           f"Rest pose: the mesh is {ratio_w:.2f}× as wide as its skeleton ({mesh_w:.2f} m); "
+           f"{_parts_phrase(parts)} stick out sideways.")
+    numbers["mesh_width_m"] = round(mesh_w, 3)
+    numbers["skeleton_width_m"] = round(skel_w, 3)
+
+    # -- silhouette against the person mask (photo camera)
+    camera = character.camera
+    if mask is not None and posed is not None and _pinhole(camera):
+        iou, _ = _silhouette(posed, faces, vpart, camera, np.asarray(mask, bool), False)
+        parts = [] if _grade("silhouette_iou", iou) == "good" else \
+            _silhouette(posed, faces, vpart, camera, np.asarray(mask, bool), True)[1]
+        record("silhouette_iou", round(iou, 4),
+               f"Silhouette: the character covers the person's outline poorly (IoU {iou:.2f}), most around "
+               f"{_parts_phrase(parts)}.")
+
+    # -- fit residuals: photo-pose joints against the landmarks
+    if landmarks2d is not None and _pinhole(camera) and character.photo_pose is not None:
+        res = _landmark_residuals(character, names, np.asarray(landmarks2d, dtype=np.float64), visibility, mask)
+        if res is not None:
+            mean_pct, per = res
+            bad = [p for p, e in per if e > LIMITS["landmark_error_pct"][1]]
+            record("landmark_error_pct", round(mean_pct, 3),
+                   f"Fit: the character's joints miss the photo's landmarks by {mean_pct:.1f}% of the person's "
+                   f"height on average, most at {_parts_phrase(bad or [per[0][0]])}.")
+            worst_part, worst = per[0]
+            record("worst_landmark_pct", round(worst, 3),
+                   f"Fit: the character's {worst_part} is {worst:.0f}% of the person's height away from where the "
+                   "photo shows it.")
+            numbers["landmark_error_by_part"] = {p: round(e, 2) for p, e in per}
+    if fit_numbers and fit_numbers.get("reproj_pct") is not None:
+        rp = float(fit_numbers["reproj_pct"])
+        record("fit_reproj_pct", round(rp, 3),
+               f"Fit: the body fits the photo's landmarks loosely (mean error {rp:.1f}% of the person's height).")
+
+    if fit_numbers and fit_numbers.get("seen_fraction") is not None:
+        seen = 100.0 * float(fit_numbers["seen_fraction"])
+        record("seen_pct", round(seen, 1),
+               f"Texture: the photo shows only {seen:.0f}% of the character's surface (a side view, or the body "
+               "turned away); the front and back of the body are filled in.")
+
+    # -- verdict: the worst check; parts that were estimated cap it at "usable"
+    grades = [c["grade"] for c in checks.values() if c["grade"] is not None]
+    verdict = min(grades, key=VERDICTS.index) if grades else "usable"
+    estimated = [s for s in (estimated or ()) if s]
+    if estimated:
+        warnings.append(estimated_sentence(estimated))
+        verdict = "usable" if verdict == "good" else verdict
+    numbers["estimated_parts"] = estimated
+    failed = [n for n, c in checks.items() if c["grade"] == "poor"]
+    return {"verdict": verdict, "numbers": numbers, "checks": checks, "warnings": warnings, "poor_checks": failed}
+
+
+def _silhouette(posed, faces, vpart, camera, mask, name_parts):
+    """IoU of the posed character's raster against the mask, and (when ``name_parts``) the parts where they
+    disagree most: each wrong pixel takes the part of the nearest projected vertex."""
+    from scipy.spatial import cKDTree
+
+    from ...geometry.raster import downscale_mask, rasterize
+
+    H0, W0 = int(camera["height"]), int(camera["width"])
+    s = min(1.0, RENDER_SIDE / max(H0, W0))
+    H, W = max(1, int(round(H0 * s))), max(1, int(round(W0 * s)))
+    uv, z = project(posed, camera)
+    uv = uv * np.array([W / W0, H / H0])
+    cover = rasterize(uv, z, faces, H, W, coverage_only=True)
+    m = downscale_mask(mask, H, W) if mask.shape != (H, W) else mask
+    union = (cover | m).sum()
+    iou = float((cover & m).sum() / union) if union else 0.0
+    if not name_parts or not cover.any():
+        return iou, []
+    rr, cc = np.nonzero(cover ^ m)
+    _, nearest = cKDTree(uv[z > 0]).query(np.stack([cc + 0.5, rr + 0.5], axis=1))
+    parts, _ = _group(vpart[z > 0][nearest])
+    return iou, parts
+
+
+def _landmark_residuals(character, names, lm2d, visibility, mask):
+    """Mean visibility-weighted error (% of the person's height) and (part, error %) per landmark, worst first."""
+    joints = photo_pose_joints(character)
+    index = {n: i for i, n in enumerate(names)}
+    ids, js = [], []
+    for lm, candidates in _LANDMARK_JOINTS.items():
+        j = next((index[c] for c in candidates if c in index), None)
+        if j is not None:
+            ids.append(lm)
+            js.append(j)
+    if not ids:
+        return None
+    uv, _ = project(joints[js], character.camera)
+    err = np.linalg.norm(uv - lm2d[ids], axis=1)
+    if mask is not None and np.asarray(mask).any():
+        rows = np.flatnonzero(np.asarray(mask).any(axis=1))
+        height = float(rows[-1] + 1 - rows[0])
+    else:
+        height = float(np.ptp(lm2d[:, 1])) or 1.0
+    vis = np.ones(len(ids)) if visibility is None else np.clip(np.asarray(visibility, dtype=np.float64)[ids], 0, 1)
+    pct = 100.0 * err / max(height, 1.0)
+    mean_pct = float(np.sum(pct * vis) / max(vis.sum(), 1e-9))
+    per = sorted(((_LANDMARK_PART[i], float(e)) for i, e, v in zip(ids, pct, vis) if v >= 0.5),
+                 key=lambda t: -t[1])
+    return mean_pct, per or [(_LANDMARK_PART[ids[0]], float(pct[0]))]

@@ -1,0 +1,1 @@
+"""The learned reconstruction: HMR and PIFu through ONNX, marching cubes, alignment."""

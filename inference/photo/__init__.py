@@ -1,0 +1,1 @@
+"""The photo stage: reading the photo, finding the person, the landmark and face models."""

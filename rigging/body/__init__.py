@@ -1,0 +1,1 @@
+"""Body models (Anny, SMPL), their safe loading, skinning and body parts."""

@@ -1,0 +1,1 @@
+"""Motion: BVH reading, bone roles and retargeting onto the character's skeleton."""
