@@ -22,11 +22,22 @@ def default_camera(width, height, focal_px=None):
 
 
 def project(points, camera):
-    """Photo pixels (…×2) and depth in front of the camera (…) of camera-frame points (…×3)."""
+    """Photo pixels (…×2) and depth in front of the camera (…) of points (…×3) for any pinhole camera dict.
+
+    Without ``R``/``t`` the points are in the camera frame above (the built-in path's). With them (a learned
+    character's camera, ``scene/camera.py``'s convention), ``R @ X + t`` maps a body-frame point to OpenCV camera
+    axes (x right, y down, z forward) first. The principal point defaults to the photo's centre."""
     p = np.asarray(points, dtype=np.float64)
-    z = np.maximum(-p[..., 2], 1e-6)
     f = camera["focal_px"]
-    uv = np.stack([camera["cx"] + f * p[..., 0] / z, camera["cy"] - f * p[..., 1] / z], axis=-1)
+    cx = camera["cx"] if "cx" in camera else camera["width"] / 2.0
+    cy = camera["cy"] if "cy" in camera else camera["height"] / 2.0
+    if "R" in camera or "t" in camera:
+        c = p @ np.asarray(camera.get("R", np.diag([1.0, -1.0, -1.0])), dtype=np.float64).T
+        c = c + np.asarray(camera.get("t", np.zeros(3)), dtype=np.float64)
+        z = np.maximum(c[..., 2], 1e-6)
+        return np.stack([cx + f * c[..., 0] / z, cy + f * c[..., 1] / z], axis=-1), z
+    z = np.maximum(-p[..., 2], 1e-6)
+    uv = np.stack([cx + f * p[..., 0] / z, cy - f * p[..., 1] / z], axis=-1)
     return uv, z
 
 

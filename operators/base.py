@@ -18,30 +18,8 @@ from bpy.types import Operator
 from ..addon_package import PACKAGE
 from ..error_log import internal_error_message, write_error_log
 from ..errors import CancelledError, CharPhotoError
+from ..scene.selection import CHARACTER_PROP, character_objects, find_character  # noqa: F401  (the operators' API)
 from .job_runner import JobMonitor
-
-CHARACTER_PROP = "charphoto_joint_names"  # set by scene/build.py on every character armature
-
-
-def find_character(context):
-    """(armature, mesh) of the character the active object belongs to, or (None, None)."""
-    ob = context.active_object
-    if ob is None:
-        return None, None
-    arm = ob if ob.type == "ARMATURE" else ob.parent if ob.parent and ob.parent.type == "ARMATURE" else None
-    if arm is None or CHARACTER_PROP not in arm:
-        return None, None
-    mesh = next((c for c in arm.children if c.type == "MESH"), None)
-    return arm, mesh
-
-
-def character_objects(context):
-    """``scene.assemble.CharacterObjects`` of the selected character (the operators' poll made sure of one)."""
-    from ..scene.assemble import CharacterObjects
-
-    arm, mesh = find_character(context)
-    return CharacterObjects(arm.users_collection[0] if arm.users_collection else None, arm, mesh)
-
 
 def os_error_message(err):
     """One line for an ``OSError``: the file and the system's reason."""

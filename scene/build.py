@@ -22,6 +22,7 @@ from mathutils import Matrix
 from ..rigging.character import default_tails
 from ..geometry.rotations import mat_to_quat
 from . import material
+from .selection import CHARACTER_PROP
 from .axes import (BLENDER_FROM_BODY as C, from_blender, pose_bone_path, rest_orientations, rotations_from_blender, rotations_to_blender, to_blender)
 
 PHOTO_POSE = "Photo Pose"
@@ -252,7 +253,7 @@ def build_character(character, context, collection_name=None):
 
     for idb in (arm_obj, mesh_obj):
         _set_props(idb, character)
-    arm_obj["charphoto_joint_names"] = json.dumps(list(character.joint_names))
+    arm_obj[CHARACTER_PROP] = json.dumps(list(character.joint_names))
     if character.photo_pose is not None:
         _photo_pose_action(arm_obj, character, f"{name} {PHOTO_POSE}")
         reset_pose(arm_obj)

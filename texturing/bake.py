@@ -15,9 +15,8 @@ distance transform), so the whole image is filled and bilinear / mip-mapped look
 that chart's own colours. With the atlas packed so charts are ``2 * g`` texels apart (``uv_atlas``), each chart
 keeps a clean gutter of at least ``g`` texels before the neighbour's region begins.
 
-The rasteriser is vectorised scanline conversion: triangles are processed in batches; for every
-(triangle, texel row) pair the run of texel centres that passes the three edge tests is found analytically,
-and the runs are expanded with ``np.repeat``. No Python loop runs over texels, rows or triangles.
+The UV triangles are rasterised by the shared scanline rasteriser (``geometry.raster.face_map``): no Python
+loop runs over texels, rows or triangles.
 
 Memory: the rasteriser writes only a face map (one int32 per texel); barycentrics, positions, normals and
 colours are evaluated ``CHUNK_TEXELS`` texels at a time from each triangle's barycentric planes and written
@@ -34,6 +33,7 @@ from scipy import ndimage
 from ..errors import InputError
 from ..geometry.mesh import vertex_normals
 from ..geometry.colour import linear_to_srgb8, srgb_to_linear
+from ..geometry.raster import barycentric_planes, face_map
 
 VALID_SIZES = (256, 512, 1024, 2048, 4096)
 _BATCH_TEXELS = 1 << 21
@@ -97,65 +97,10 @@ class _Layout:
         # pixel space: x to the right, y down; texel centres at integer + 0.5
         px = uv[:, :, 0] * w
         py = (1.0 - uv[:, :, 1]) * h
-        x0, x1, x2 = px[:, 0], px[:, 1], px[:, 2]
-        y0, y1, y2 = py[:, 0], py[:, 1], py[:, 2]
-        area2 = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-        ok = np.isfinite(area2) & (np.abs(area2) > 1e-12)
-        inv = np.zeros_like(area2)
-        inv[ok] = 1.0 / area2[ok]
-        # barycentric weight of corner k at (x, y):  b_k = A_k x + B_k y + C_k (edge function of the opposite edge)
-        self.A = np.stack([(y1 - y2), (y2 - y0), (y0 - y1)], axis=1) * inv[:, None]
-        self.B = np.stack([(x2 - x1), (x0 - x2), (x1 - x0)], axis=1) * inv[:, None]
-        self.C = np.stack([(x1 * y2 - x2 * y1), (x2 * y0 - x0 * y2), (x0 * y1 - x1 * y0)], axis=1) * inv[:, None]
-        self.face_map = self._scan(px, py, ok, progress)
+        self.A, self.B, self.C, _ = planes = barycentric_planes(px, py)
+        self.face_map = face_map(px, py, h, w, _EDGE_EPS, max(_BATCH_TEXELS // 16, 1), planes=planes,
+                                 progress=lambda f: _report(progress, 0.5 * f, "Rasterising UVs"))
         self._covered = None
-
-    def _scan(self, px, py, ok, progress):
-        """Vectorised scanline conversion into the face map: for each (triangle, texel row) the columns whose
-        centres pass all three edge tests form one interval, found analytically from the linear barycentric
-        functions of x on that row. A texel found by two triangles (a shared edge) keeps the later one."""
-        h, w = self.size
-        A, B, C = self.A, self.B, self.C
-        cmin = np.clip(np.ceil(px.min(axis=1) - 0.5), 0, w - 1).astype(np.int64)
-        cmax = np.clip(np.floor(px.max(axis=1) - 0.5), -1, w - 1).astype(np.int64)
-        rmin = np.clip(np.ceil(py.min(axis=1) - 0.5), 0, h - 1).astype(np.int64)
-        rmax = np.clip(np.floor(py.max(axis=1) - 0.5), -1, h - 1).astype(np.int64)
-        bw = np.maximum(cmax - cmin + 1, 0)
-        bh = np.maximum(rmax - rmin + 1, 0)
-        bh = np.where(ok & (bw > 0), bh, 0)
-        tris = np.flatnonzero(bh > 0)
-        face_map = np.full(h * w, -1, dtype=np.int32)
-        hsum = np.cumsum(bh[tris])
-        n_rows_total = int(hsum[-1]) if len(hsum) else 0
-        row_budget = max(_BATCH_TEXELS // 16, 1)
-        start = done = 0
-        while start < len(tris):
-            end = max(int(np.searchsorted(hsum, done + row_budget, side="right")), start + 1)
-            t = tris[start:end]
-            cnt = bh[t]
-            rep = np.repeat(np.arange(len(t)), cnt)
-            offs = np.cumsum(cnt) - cnt
-            rr = rmin[t][rep] + (np.arange(int(cnt.sum()), dtype=np.int64) - offs[rep])
-            tf = t[rep]
-            a_ = A[tf]                                               # (S, 3) slopes in x
-            k_ = B[tf] * (rr + 0.5)[:, None] + C[tf] + _EDGE_EPS      # (S, 3) offsets: b_k + eps = a x + k >= 0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                bound = -k_ / a_
-            lo = np.max(np.where(a_ > 0, bound, -np.inf), axis=1)
-            hi = np.min(np.where(a_ < 0, bound, np.inf), axis=1)
-            never = np.any((a_ == 0) & (k_ < 0), axis=1)
-            c_lo = np.maximum(np.ceil(np.maximum(lo, -1.0) - 0.5), cmin[tf])
-            c_hi = np.minimum(np.floor(np.minimum(hi, w + 1.0) - 0.5), cmax[tf])
-            span = np.where(never, 0, np.maximum(c_hi - c_lo + 1, 0)).astype(np.int64)
-            nz = span > 0
-            span, first, tf = span[nz], rr[nz] * w + c_lo[nz].astype(np.int64), tf[nz]
-            rep2 = np.repeat(np.arange(len(span)), span)
-            step = np.arange(int(span.sum()), dtype=np.int64) - (np.cumsum(span) - span)[rep2]
-            face_map[first[rep2] + step] = tf[rep2]                  # in order: the later triangle wins
-            done = int(hsum[end - 1])
-            start = end
-            _report(progress, 0.5 * done / max(n_rows_total, 1), "Rasterising UVs")
-        return face_map.reshape(h, w)
 
     @property
     def covered(self):
@@ -380,29 +325,6 @@ def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progr
     return _bake(layout, None, progress, "Sampling colours", sample=sample)
 
 
-def sample_pixels(image, xy):
-    """Bilinear lookup of an (H, W, C) image (row 0 = top) at continuous pixel coordinates ``xy`` (N, 2; pixel
-    centres at +0.5), clamped to the image. Keeps the image's float precision (float32 stays float32)."""
-    img = np.asarray(image)
-    h, w = img.shape[:2]
-    x = np.clip(np.asarray(xy[:, 0], dtype=np.float64) - 0.5, 0, w - 1)
-    y = np.clip(np.asarray(xy[:, 1], dtype=np.float64) - 0.5, 0, h - 1)
-    x0 = np.minimum(np.floor(x).astype(np.int64), max(w - 2, 0))
-    y0 = np.minimum(np.floor(y).astype(np.int64), max(h - 2, 0))
-    fx = (x - x0)[:, None]
-    fy = (y - y0)[:, None]
-    x1 = np.minimum(x0 + 1, w - 1)
-    y1 = np.minimum(y0 + 1, h - 1)
-    top = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
-    bot = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
-    return top * (1 - fy) + bot * fy
-
-
-def sample_image(image, uv):
-    """Bilinear lookup of an (H, W, C) image (row 0 = top) at UVs (N, 2); returns float (N, C) in image units."""
-    h, w = np.shape(image)[:2]
-    uv = np.asarray(uv, dtype=np.float64)
-    return sample_pixels(np.asarray(image, dtype=np.float64), np.stack([uv[:, 0] * w, (1.0 - uv[:, 1]) * h], 1))
 
 
 def _resize_channel(values, size):

@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import InputError
 from ..geometry.colour import linear_to_srgb, srgb_to_linear
 from ..geometry.mesh import vertex_normals
-from ..rigging.weights import closest_points
+from ..geometry.proximity import closest_points
 
 DEFAULT_TARGET_FACES = 40000
 

@@ -2,7 +2,7 @@
 
 import bpy
 
-from ..operators.base import find_character
+from ..scene.selection import find_character
 
 
 class CHARPHOTO_PT_character(bpy.types.Panel):

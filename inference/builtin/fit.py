@@ -36,7 +36,8 @@ from ...errors import CancelledError, InputError
 from ...geometry.rotations import frame_from, mat_to_aa, rodrigues, swing
 from .anny_eval import fast_anny
 from ...geometry.camera import default_camera, project, scaled_camera
-from ...geometry.raster import downscale_mask, iou, person_height_px, silhouette
+from ...geometry.image import downscale_mask
+from ...geometry.raster import iou, person_height_px, silhouette
 from .shape_search import shape_from_silhouette
 
 VIS_FLOOR = 0.05

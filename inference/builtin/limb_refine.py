@@ -7,6 +7,7 @@ limb bent away from its straight rest bone.
 
 import numpy as np
 
+from ...geometry.align import rotation_fit
 from ...geometry.mesh import vertex_normals
 from ...geometry.rotations import mat_to_aa, rodrigues
 from .fit import fit_evaluator
@@ -49,9 +50,7 @@ def refine_limbs(fit, model, surface_verts, max_deg=LIMB_MAX_DEG):
             continue
         h = joints[j]
         x, y, ww = verts[sel] - h, target[sel] - h, w[sel][:, None]
-        U, _, Vt = np.linalg.svd((y * ww).T @ x)
-        D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-        Rd = U @ D @ Vt
+        Rd = rotation_fit(x, y, ww)
         ang = np.degrees(np.arccos(np.clip((np.trace(Rd) - 1) / 2, -1, 1)))
         if ang > max_deg:  # clamp: the same axis, at most max_deg
             Rd = rodrigues(mat_to_aa(Rd) * (max_deg / ang))

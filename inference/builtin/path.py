@@ -44,7 +44,8 @@ from . import fit as body_fit, surface as builtin_surface, limb_refine
 from ...texturing.photo import texture as builtin_texture
 from ...rigging.body.parts import vertex_parts
 from .garment import build_garment, find_lower_garment, garment_weights, relax_rest
-from ...geometry.raster import downscale_mask, iou, silhouette
+from ...geometry.image import downscale_mask
+from ...geometry.raster import iou, silhouette
 
 WARN_REPROJ_PCT = 3.0
 WARN_IOU = 0.85
@@ -229,7 +230,8 @@ def character_from_builtin(rec, options=None, progress=None):
     char, sampler=rec.texture_sampler, sampler_verts=rec.texture_sampler_verts)``."""
     from ...rigging.character import Character
     from ...rigging.unpose import unpose
-    from ...rigging.weights import concat_skins, transfer_weights, vertex_correspondence
+    from ...geometry.proximity import vertex_correspondence
+    from ...rigging.weights import concat_skins, transfer_weights
 
     options = BuiltinOptions.of(options)
     fit, model = rec.fit, rec.model
@@ -262,7 +264,8 @@ def character_from_builtin(rec, options=None, progress=None):
 
 def garment_skin(garment, posed, model):
     """SkinWeights of the garment's vertices (``garment.garment_weights``), with their closest body points."""
-    from ...rigging.weights import SkinWeights, closest_points, prune
+    from ...geometry.proximity import closest_points
+    from ...rigging.weights import SkinWeights, prune
 
     idx, w = prune(garment_weights(garment, posed.joints, model.joint_names))
     corr = closest_points(posed.verts, model.faces, garment.verts)

@@ -31,8 +31,9 @@ import numpy as np
 
 from ...errors import CancelledError
 from ...geometry.camera import project, scaled_camera, unproject_offset
-from ...geometry.raster import downscale_mask, iou, rasterize
-from ...geometry.mesh import vertex_normals
+from ...geometry.image import downscale_mask, nearest_or_zero
+from ...geometry.raster import iou, rasterize
+from ...geometry.mesh import face_normals, laplacian, unique_edges, vertex_normals
 
 WORK_SIDE = 640          # long side of the working raster
 ROUNDS = 4
@@ -53,33 +54,6 @@ class ClothedSurface:
     displacement: np.ndarray     # (V, 3) verts - body verts
     numbers: dict = field(default_factory=dict)
 
-
-def laplacian(faces, n, stiffness=None):
-    """Graph Laplacian of the mesh's edges, sparse n×n: uniform weights, or max(stiffness_i, stiffness_j)."""
-    import scipy.sparse as sp
-
-    f = np.asarray(faces, dtype=np.int64)
-    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
-    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
-    A = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    A.data[:] = 1.0
-    if stiffness is not None:
-        A = A.tocoo()
-        k = np.asarray(stiffness, dtype=np.float64)
-        A = sp.csr_matrix((np.maximum(k[A.row], k[A.col]), (A.row, A.col)), shape=(n, n))
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    return sp.diags(deg) - A
-
-
-def _sample(img, xy):
-    """Nearest-pixel lookup of a 2-D array at continuous pixel coordinates (outside = False/0)."""
-    H, W = img.shape
-    c = np.floor(xy[..., 0]).astype(np.int64)
-    r = np.floor(xy[..., 1]).astype(np.int64)
-    ok = (c >= 0) & (c < W) & (r >= 0) & (r < H)
-    out = np.zeros(xy.shape[:-1], img.dtype)
-    out[ok] = img[r[ok], c[ok]]
-    return out
 
 
 _DISK2 = np.add.outer(np.arange(-2, 3) ** 2, np.arange(-2, 3) ** 2) <= 4
@@ -104,20 +78,20 @@ def _rim_targets(verts, normals, faces, mask, cam, max_px, dist_to_mask, owner=N
     n2 = n2[idx] / l2[idx, None]
     p = uv[idx]
     # within 2 px (Euclidean) of the render's outline: not in the render eroded by a radius-2 disk
-    near = ~_sample(binary_erosion(sil, _DISK2, border_value=1), p)
+    near = ~nearest_or_zero(binary_erosion(sil, _DISK2, border_value=1), p)
     ahead = np.stack([p + n2 * s for s in (1.5, 2.5)], axis=1)
-    free = ~_sample(sil, ahead).any(axis=1)
+    free = ~nearest_or_zero(sil, ahead).any(axis=1)
     # a rim outside the photo (a body cut off at the frame edge) has no silhouette to follow: it keeps the body's
     inside = (p[:, 0] >= 1.0) & (p[:, 0] <= W - 1.0) & (p[:, 1] >= 1.0) & (p[:, 1] <= H - 1.0)
     keep = near & free & inside
     idx, n2, p = idx[keep], n2[keep], p[keep]
     steps = np.arange(1, int(max_px) + 1, dtype=np.float64)
     ray = p[:, None, :] + n2[:, None, :] * steps[None, :, None]            # N×S×2
-    m = _sample(mask, ray)
+    m = nearest_or_zero(mask, ray)
     if owner is not None:
-        m &= _sample(owner, ray) == vpart[idx][:, None]
-    q = _sample(sil, ray)
-    inside_mask_here = _sample(mask, p[:, None, :])[:, 0]
+        m &= nearest_or_zero(owner, ray) == vpart[idx][:, None]
+    q = nearest_or_zero(sil, ray)
+    inside_mask_here = nearest_or_zero(mask, p[:, None, :])[:, 0]
     S = len(steps)
     first_out = np.where((~m).any(axis=1), np.argmax(~m, axis=1), S)     # first step outside the mask
     left = np.cumsum(~q, axis=1) > 0
@@ -127,10 +101,10 @@ def _rim_targets(verts, normals, faces, mask, cam, max_px, dist_to_mask, owner=N
                     steps[np.minimum(first_out, S - 1)] - 1.0)
     grow = np.where((first_out >= S) & (first_hit >= S), 0.0, grow)        # nothing found in range: no pull
     # rim vertices outside the mask: back along the inward normal to the mask
-    back = _sample(dist_to_mask, p)
+    back = nearest_or_zero(dist_to_mask, p)
     offset = np.where(inside_mask_here, np.maximum(grow, 0.0), -back)
     if owner is not None:  # a rim lying over another part's pixels (tucked behind it) is left where it is
-        offset = np.where(inside_mask_here & (_sample(owner, p[:, None, :])[:, 0] != vpart[idx]), 0.0, offset)
+        offset = np.where(inside_mask_here & (nearest_or_zero(owner, p[:, None, :])[:, 0] != vpart[idx]), 0.0, offset)
     return idx, n2, offset, uv, z, sil
 
 
@@ -148,23 +122,18 @@ def _solve(L, n, idx, targets, weight=1.0):
     return lu.solve(b)
 
 
-def _face_normals(v, f):
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-15)
-
-
 def _unfold(verts0, V, faces, L, iterations=UNFOLD_ITERATIONS):
     """Relax the displacement around faces that folded over (normal reversed against the body's): each vertex of a
     folded face takes the mean displacement of its neighbours, a few times. Returns (verts, faces fixed)."""
     import scipy.sparse as sp
 
-    n0 = _face_normals(verts0, faces)
+    n0 = face_normals(verts0, faces)
     A = sp.diags(L.diagonal()) - L                      # weighted adjacency
     deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1e-12)
     D = V - verts0
     first = None
     for _ in range(iterations):
-        bad = np.einsum("fc,fc->f", n0, _face_normals(verts0 + D, faces)) < 0
+        bad = np.einsum("fc,fc->f", n0, face_normals(verts0 + D, faces)) < 0
         if first is None:
             first = int(bad.sum())
         if not bad.any():
@@ -228,7 +197,9 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
     max_px = max(4, int(MAX_OFFSET_FRAC * person_px))
     n = len(verts0)
     rigid = np.zeros(n, bool) if rigid is None else np.asarray(rigid, dtype=bool)
-    L = laplacian(faces, n, np.where(rigid, RIGID_STIFFNESS, 1.0))
+    k = np.where(rigid, RIGID_STIFFNESS, 1.0)
+    E = unique_edges(faces)
+    L = laplacian(E, n, np.maximum(k[E[:, 0]], k[E[:, 1]]))
     vpart = None
     if parts is not None:
         vpart = np.asarray(parts)

@@ -31,9 +31,11 @@ be what is wrong). The verdict is the worst of the checks: each has a limit for
 ``good`` and one for ``usable``; beyond that it is ``poor``. bpy-free, vectorised; ~0.1 s for 20 k vertices.
 """
 
-import re
-
 import numpy as np
+
+from ...geometry.camera import project
+from ...geometry.mesh import unique_edges
+from ...rigging.body.words import body_part, estimated_sentence, group_parts, parts_phrase
 
 VERDICTS = ("poor", "usable", "good")
 FAR_M = 0.30            # "far from every bone" (issue 16's gate counts these)
@@ -80,50 +82,7 @@ _LANDMARK_PART = {11: "left shoulder", 12: "right shoulder", 13: "left elbow", 1
                   15: "left wrist", 16: "right wrist", 23: "left hip", 24: "right hip", 25: "left knee",
                   26: "right knee", 27: "left ankle", 28: "right ankle"}
 
-# joint-name keyword → body part (first match wins; the bone starting at a joint carries its name)
-_PART_WORDS = (
-    (("toe", "foot", "ankle"), "foot"),
-    (("lowerleg", "knee", "shin", "calf"), "lower leg"),
-    (("upperleg", "thigh", "hip"), "thigh"),
-    (("finger", "metacarpal", "thumb", "index", "pinky", "wrist", "hand"), "hand"),
-    (("lowerarm", "elbow", "forearm"), "forearm"),
-    (("upperarm", "shoulder"), "upper arm"),
-    (("clavicle", "collar"), "shoulder"),
-    (("neck",), "neck"),
-    (("head", "eye", "jaw", "skull"), "head"),
-    (("spine", "chest", "torso", "belly"), "torso"),
-    (("pelvis", "root", "hips"), "hips"),
-)
-
-
-def body_part(joint_name):
-    """A readable body part for a joint/bone name of Anny's (MPFB2) or SMPL's rig: "left forearm", "torso"."""
-    n = joint_name.lower()
-    side = ""
-    if re.search(r"(\.|_)l$", n) or n.startswith("left") or n.startswith("l_"):
-        side = "left "
-    elif re.search(r"(\.|_)r$", n) or n.startswith("right") or n.startswith("r_"):
-        side = "right "
-    for words, part in _PART_WORDS:
-        if any(w in n for w in words):
-            if part in ("hips", "torso", "neck", "head"):
-                return part
-            return side + part
-    return n
-
-
 # ------------------------------------------------------------------------------------------ geometry
-
-
-def unique_edges(faces):
-    """The mesh's edges (E×2, smaller index first), each once."""
-    f = np.asarray(faces, dtype=np.int64)
-    a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    b = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    n = int(hi.max()) + 1 if len(hi) else 1
-    key = np.unique(lo * n + hi)  # one integer key per edge: a 1-D unique is far faster than unique(axis=0)
-    return np.stack([key // n, key % n], axis=1)
 
 
 def bone_segments(character):
@@ -189,55 +148,8 @@ def photo_pose_joints(character):
     return None if character.photo_pose is None else photo_pose_transforms(character)[:, :3, 3]
 
 
-def project(points, camera):
-    """Photo pixels (N×2) and depth (N) for a pinhole camera dict (``scene/camera.py``'s convention: optional
-    ``R``, ``t`` to OpenCV camera axes; without them the body frame is the camera's, looking down -Z, Y up)."""
-    p = np.asarray(points, dtype=np.float64)
-    R = np.asarray(camera.get("R", np.diag([1.0, -1.0, -1.0])), dtype=np.float64)
-    t = np.asarray(camera.get("t", np.zeros(3)), dtype=np.float64)
-    c = p @ R.T + t  # x right, y down, z forward
-    z = np.maximum(c[:, 2], 1e-6)
-    f = float(camera["focal_px"])
-    cx = float(camera.get("cx", camera["width"] / 2.0))
-    cy = float(camera.get("cy", camera["height"] / 2.0))
-    return np.stack([cx + f * c[:, 0] / z, cy + f * c[:, 1] / z], axis=1), c[:, 2]
-
-
 def _pinhole(camera):
     return isinstance(camera, dict) and all(k in camera for k in ("focal_px", "width", "height"))
-
-
-# ------------------------------------------------------------------------------------------ wording
-
-
-def _parts_phrase(parts, counts=None, top=3):
-    """'the left forearm, torso and right hand' from part names (most affected first)."""
-    if counts is not None:
-        order = np.argsort(-np.asarray(counts), kind="stable")
-        parts = [parts[i] for i in order]
-    parts = list(dict.fromkeys(parts))[:top]
-    if not parts:
-        return "the body"
-    if len(parts) == 1:
-        return "the " + parts[0]
-    return "the " + ", ".join(parts[:-1]) + " and " + parts[-1]
-
-
-def _group(part_of_items):
-    """(parts, counts) of an array of part names, most frequent first."""
-    if len(part_of_items) == 0:
-        return [], []
-    names, counts = np.unique(np.asarray(part_of_items), return_counts=True)
-    order = np.argsort(-counts, kind="stable")
-    return [str(names[i]) for i in order], [int(counts[i]) for i in order]
-
-
-def estimated_sentence(parts):
-    """'The legs below the knees are outside the photo and were estimated.' for phrases naming body parts."""
-    text = parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
-    plural = len(parts) > 1 or text.split(" ")[1] in ("legs", "arms", "feet", "hands")
-    return (f"{text[0].upper()}{text[1:]} {'are' if plural else 'is'} outside the photo and "
-            f"{'were' if plural else 'was'} estimated.")
 
 
 def _grade(name, value):
@@ -303,14 +215,14 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     dist, nearest = distance_to_segments(rest, heads, tails)
     far = dist > FAR_M
     far_pct = 100.0 * float(far.mean())
-    parts, counts = _group(vpart[far])
+    parts, counts = group_parts(vpart[far])
     record("far_pct", round(far_pct, 3),
-           f"Rest pose: {int(far.sum())} vertices ({far_pct:.1f}%) of {_parts_phrase(parts)} lie more than "
+           f"Rest pose: {int(far.sum())} vertices ({far_pct:.1f}%) of {parts_phrase(parts)} lie more than "
            f"{FAR_M * 100:.0f} cm from every bone (up to {dist.max():.2f} m): spikes or a garment blown apart.")
     worst = dist > LIMITS["max_bone_distance_m"][1]
-    parts_w, _ = _group(vpart[worst])
+    parts_w, _ = group_parts(vpart[worst])
     record("max_bone_distance_m", round(float(dist.max()), 3),
-           f"Rest pose: vertices of {_parts_phrase(parts_w)} reach {dist.max():.2f} m from the skeleton.")
+           f"Rest pose: vertices of {parts_phrase(parts_w)} reach {dist.max():.2f} m from the skeleton.")
 
     # -- edges
     E = unique_edges(faces)
@@ -318,15 +230,15 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     epart = vpart[E[:, 0]]
     p999 = float(np.percentile(rest_len, 99.9)) if len(rest_len) else 0.0
     long_ = rest_len > LIMITS["edge_p999_m"][1]
-    parts, counts = _group(epart[long_])
+    parts, counts = group_parts(epart[long_])
     record("edge_p999_m", round(p999, 4),
            f"Rest pose: the longest edges ({p999 * 100:.0f} cm at the 99.9th percentile) are on "
-           f"{_parts_phrase(parts)}: the surface is torn or stretched there.")
+           f"{parts_phrase(parts)}: the surface is torn or stretched there.")
     torn = rest_len > LONG_EDGE_M
     pa, pb = vpart[E[torn, 0]], vpart[E[torn, 1]]
-    parts, counts = _group(np.concatenate([pa, pb]))
+    parts, counts = group_parts(np.concatenate([pa, pb]))
     sentence = (f"Rest pose: {int(torn.sum())} edges longer than {LONG_EDGE_M * 100:.0f} cm (up to "
-                f"{rest_len.max() * 100:.0f} cm) tear {_parts_phrase(parts)} apart.")
+                f"{rest_len.max() * 100:.0f} cm) tear {parts_phrase(parts)} apart.")
     record("long_edges", int(torn.sum()), sentence)
     record("max_edge_m", round(float(rest_len.max()), 3) if len(rest_len) else 0.0,
            None if "warning" in checks["long_edges"] else sentence)
@@ -336,22 +248,22 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
         ratio = rest_len / np.maximum(posed_len, 1e-6)
         stretched = (ratio > STRETCH_RATIO) & (rest_len > STRETCH_MIN_M)
         s_pct = 100.0 * float(stretched.mean()) if len(E) else 0.0
-        parts, counts = _group(np.concatenate([vpart[E[stretched, 0]], vpart[E[stretched, 1]]]))
+        parts, counts = group_parts(np.concatenate([vpart[E[stretched, 0]], vpart[E[stretched, 1]]]))
         record("stretched_pct", round(s_pct, 3),
-               f"Rest pose: {int(stretched.sum())} edges of {_parts_phrase(parts)} are stretched to over "
+               f"Rest pose: {int(stretched.sum())} edges of {parts_phrase(parts)} are stretched to over "
                f"{STRETCH_RATIO:.0f}× their length in the photo pose (un-posing pulled them apart).")
         numbers["max_stretch"] = round(float(ratio.max()), 2) if len(ratio) else 1.0
         # spikes: a vertex far out of its one-ring in the rest pose, not in the photo pose
-        from ...rigging.weights import neighbour_mean_operator
+        from ...geometry.mesh import neighbour_mean_operator
 
         M = neighbour_mean_operator(faces, len(rest))
         out_rest = np.linalg.norm(rest - M @ rest, axis=1)
         out_posed = np.linalg.norm(posed - M @ posed, axis=1)
         # far out of its one-ring in the rest pose and not in the photo pose (un-posing made it), or far out anyway
         spike = ((out_rest > SPIKE_M) & (out_rest > SPIKE_FACTOR * out_posed)) | (out_rest > SPIKE_ANY_M)
-        parts, counts = _group(vpart[spike])
+        parts, counts = group_parts(vpart[spike])
         height = float(out_rest[spike].max()) if spike.any() else 0.0
-        sentence = f"Rest pose: {int(spike.sum())} spikes stick out of {_parts_phrase(parts)} (up to {height:.2f} m)."
+        sentence = f"Rest pose: {int(spike.sum())} spikes stick out of {parts_phrase(parts)} (up to {height:.2f} m)."
         record("spikes", int(spike.sum()), sentence)
         record("spike_height_m", round(height, 3), None if "warning" in checks["spikes"] else sentence)
 
@@ -362,10 +274,10 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     ratio_w = mesh_w / max(skel_w, 1e-6)
     margin = 0.5 * (LIMITS["width_ratio"][1] - 1.0) * skel_w
     outside = (rest[:, 0] < skel_x.min() - margin) | (rest[:, 0] > skel_x.max() + margin)
-    parts, _ = _group(vpart[outside])
+    parts, _ = group_parts(vpart[outside])
     record("width_ratio", round(ratio_w, 3),
            f"Rest pose: the mesh is {ratio_w:.2f}× as wide as its skeleton ({mesh_w:.2f} m); "
-           f"{_parts_phrase(parts)} stick out sideways.")
+           f"{parts_phrase(parts)} stick out sideways.")
     numbers["mesh_width_m"] = round(mesh_w, 3)
     numbers["skeleton_width_m"] = round(skel_w, 3)
 
@@ -377,7 +289,7 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
             _silhouette(posed, faces, vpart, camera, np.asarray(mask, bool), True)[1]
         record("silhouette_iou", round(iou, 4),
                f"Silhouette: the character covers the person's outline poorly (IoU {iou:.2f}), most around "
-               f"{_parts_phrase(parts)}.")
+               f"{parts_phrase(parts)}.")
 
     # -- fit residuals: photo-pose joints against the landmarks
     if landmarks2d is not None and _pinhole(camera) and character.photo_pose is not None:
@@ -387,7 +299,7 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
             bad = [p for p, e in per if e > LIMITS["landmark_error_pct"][1]]
             record("landmark_error_pct", round(mean_pct, 3),
                    f"Fit: the character's joints miss the photo's landmarks by {mean_pct:.1f}% of the person's "
-                   f"height on average, most at {_parts_phrase(bad or [per[0][0]])}.")
+                   f"height on average, most at {parts_phrase(bad or [per[0][0]])}.")
             worst_part, worst = per[0]
             record("worst_landmark_pct", round(worst, 3),
                    f"Fit: the character's {worst_part} is {worst:.0f}% of the person's height away from where the "
@@ -421,7 +333,8 @@ def _silhouette(posed, faces, vpart, camera, mask, name_parts):
     disagree most: each wrong pixel takes the part of the nearest projected vertex."""
     from scipy.spatial import cKDTree
 
-    from ...geometry.raster import downscale_mask, rasterize
+    from ...geometry.image import downscale_mask
+    from ...geometry.raster import rasterize
 
     H0, W0 = int(camera["height"]), int(camera["width"])
     s = min(1.0, RENDER_SIDE / max(H0, W0))
@@ -436,7 +349,7 @@ def _silhouette(posed, faces, vpart, camera, mask, name_parts):
         return iou, []
     rr, cc = np.nonzero(cover ^ m)
     _, nearest = cKDTree(uv[z > 0]).query(np.stack([cc + 0.5, rr + 0.5], axis=1))
-    parts, _ = _group(vpart[z > 0][nearest])
+    parts, _ = group_parts(vpart[z > 0][nearest])
     return iou, parts
 
 

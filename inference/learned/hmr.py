@@ -21,7 +21,7 @@ import numpy as np
 
 from ...errors import ModelError
 from . import registry as registry
-from .pifu import CropBox, _bbox
+from .pifu import CropBox, mask_extent
 
 HMR_SIZE = 224
 SPIN_RESCALE = 1.2  # SPIN's crops: 1.2 × the person's bounding box
@@ -43,7 +43,7 @@ class HMRResult:
 def spin_box(mask, rescale=SPIN_RESCALE):
     """SPIN's crop window around the person in ``mask`` (H×W bool): centre = bounding-box corner + size / 2,
     side = rescale × max(width, height), corners truncated toward zero (``int``) as SPIN's crop does."""
-    rmin, rmax, cmin, cmax = _bbox(mask)
+    rmin, rmax, cmin, cmax = mask_extent(mask)
     w, h = int(cmax) + 1 - int(cmin), int(rmax) + 1 - int(rmin)
     cx, cy = cmin + 0.5 * w, rmin + 0.5 * h
     size = max(rescale * max(w, h), 8.0)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...errors import CancelledError, InputError
+from ...geometry.align import Similarity, similarity_fit
 from . import isosurface as surface_mod
 from .hmr import HMR, crop_to_crop, hmr_input, smpl_to_pifu, spin_box
 from .pifu import PIFu, clips_person, person_box, pifu_input
@@ -37,35 +38,6 @@ def _check(cancel):
         raise CancelledError()
 
 
-@dataclass
-class Similarity:
-    """x ↦ scale · R x + t."""
-
-    scale: float
-    R: np.ndarray
-    t: np.ndarray
-
-    def apply(self, x):
-        return self.scale * np.asarray(x, np.float64) @ self.R.T + self.t
-
-    def inverse(self, y):
-        return ((np.asarray(y, np.float64) - self.t) @ self.R) / self.scale
-
-
-def umeyama(src, dst, weights=None):
-    """Least-squares similarity taking src (N, 3) onto dst (N, 3) (Umeyama 1991), optional weights."""
-    w = np.ones(len(src)) if weights is None else np.asarray(weights, np.float64)
-    w = w / w.sum()
-    mu_s, mu_d = w @ src, w @ dst
-    a, b = src - mu_s, dst - mu_d
-    cov = (b * w[:, None]).T @ a
-    U, S, Vt = np.linalg.svd(cov)
-    d = np.sign(np.linalg.det(U @ Vt)) or 1.0
-    D = np.diag([1.0, 1.0, d])
-    R = U @ D @ Vt
-    var = w @ (a * a).sum(1)
-    scale = float(np.trace(np.diag(S) @ D) / max(var, 1e-18))
-    return Similarity(scale, R, mu_d - scale * R @ mu_s)
 
 
 def refine_alignment(body_pts, mesh_pts, init, iterations=30, trim=2.5, allow_rotation=True, tol=1e-7):
@@ -91,7 +63,7 @@ def refine_alignment(body_pts, mesh_pts, init, iterations=30, trim=2.5, allow_ro
         k2 = d2 <= trim * np.median(d2)
         src = np.concatenate([body_pts[k1], body_pts[i2[k2]]])
         dst = np.concatenate([mesh_pts[i1[k1]], mesh_pts[k2]])
-        new = umeyama(src, dst)
+        new = similarity_fit(src, dst)
         if not allow_rotation:
             new = Similarity(new.scale, np.eye(3), np.mean(dst, 0) - new.scale * np.mean(src, 0))
         sim = new

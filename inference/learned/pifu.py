@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import InputError, ModelError
-from . import registry as registry
+from ..photo.framing import bbox
+from . import registry
 
 PIFU_SIZE = 512
 CROP_HEIGHT_FACTOR = 1.138  # PIFu's crop tool: square side / person height
@@ -56,20 +57,21 @@ class CropBox:
         return np.asarray(ndc, np.float64) * self.half + (self.cx, self.cy)
 
 
-def _bbox(mask):
+def mask_extent(mask):
+    """(first row, last row, first column, last column) of the person mask; InputError when there is none."""
     if mask is None:
         raise InputError("The learned path needs a person mask (the photo's alpha, a <name>_mask.png, "
                          "or the built-in segmentation).")
-    rows = np.flatnonzero(np.any(mask, axis=1))
-    cols = np.flatnonzero(np.any(mask, axis=0))
-    if rows.size == 0:
+    box = bbox(np.asarray(mask))
+    if box is None:
         raise InputError("The person mask is empty: no person to reconstruct.")
-    return rows[0], rows[-1], cols[0], cols[-1]
+    c0, r0, c1, r1 = box
+    return r0, r1 - 1, c0, c1 - 1
 
 
 def person_box(mask, factor=CROP_HEIGHT_FACTOR):
     """PIFu's crop window around the person in ``mask`` (H×W bool); InputError if the mask is empty."""
-    rmin, rmax, cmin, cmax = _bbox(mask)
+    rmin, rmax, cmin, cmax = mask_extent(mask)
     cx, cy = (int(cmin) + int(cmax)) // 2, (int(rmin) + int(rmax)) // 2
     hh = max(int(factor * (rmax - rmin)) // 2, 4)
     dw = min(cx, mask.shape[1] - cx, hh)
@@ -80,7 +82,7 @@ def clips_person(box, mask):
     """True when person pixels fall outside the columns the crop keeps (a person wider than the square)."""
     if box.clip_x is None:
         return False
-    _, _, cmin, cmax = _bbox(mask)
+    _, _, cmin, cmax = mask_extent(mask)
     return bool(cmin < box.clip_x[0] or cmax >= box.clip_x[1])
 
 

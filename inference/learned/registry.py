@@ -12,6 +12,7 @@ import threading
 from dataclasses import dataclass
 
 from ...errors import ModelError
+from ..sessions import open_session
 
 CONTRACT_KEY = "charphoto.contract"
 CONTRACT_VERSION = 1  # bump together with tools/export_learned.py when a contract changes
@@ -135,27 +136,11 @@ def check_models(models_dir):
 SPECS = {s.key: s for s in LEARNED_MODELS}
 
 
-def session_options(threads=0):
-    import onnxruntime as ort
-
-    fn = getattr(ort, "disable_telemetry_events", None)  # Windows builds only send any; off everywhere
-    if fn is not None:
-        fn()
-    opts = ort.SessionOptions()
-    opts.log_severity_level = 3
-    opts.intra_op_num_threads = int(threads or 0)
-    opts.inter_op_num_threads = 1
-    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return opts
-
-
 def open_model(key, models_dir=None, path=None, threads=0):
     """An onnxruntime session for model ``key`` after its contract checks out; ModelError otherwise.
 
     Give ``models_dir`` (the spec's file name inside it) or an explicit ``path``.
     """
-    import onnxruntime as ort
-
     spec = SPECS[key]
     path = path or os.path.join(models_dir or "", spec.filename)
     if not os.path.isfile(path):
@@ -164,11 +149,7 @@ def open_model(key, models_dir=None, path=None, threads=0):
     msg = check_onnx_contract(spec, path)
     if msg:
         raise ModelError(f"{spec.label}: {msg}")
-    try:
-        return ort.InferenceSession(path, session_options(threads), providers=["CPUExecutionProvider"])
-    except Exception as err:
-        raise ModelError(f"{spec.label}: {os.path.basename(path)} cannot be loaded "
-                         f"({str(err).splitlines()[0][:200]})") from None
+    return open_session(path, threads, spec.label)
 
 
 def run_checked(session, feeds, what):

@@ -12,13 +12,12 @@ logit map; ``Identity_4`` holds 39×3 world coordinates. Rows 33–38 are auxili
 (hip centre and a full-body scale point) give mediapipe's next region of interest.
 """
 
-import os
 from functools import lru_cache
 
 import numpy as np
 
-from ...errors import ModelError
 from ... import asset_files as assets
+from ..sessions import shared_session
 
 INPUT_SIZE = 256
 MODEL_FILE = "pose_landmark_full.onnx"
@@ -57,37 +56,13 @@ class PoseOutput:
         self.world = np.asarray(raw["Identity_4"], dtype=np.float32).reshape(-1, 3)[:N_LANDMARKS].copy()
 
 
-def _disable_telemetry(ort):
-    fn = getattr(ort, "disable_telemetry_events", None)
-    if fn is not None:
-        fn()
-
-
-@lru_cache(maxsize=4)
-def _session(path, threads):
-    try:
-        import onnxruntime as ort
-    except ImportError as err:  # pragma: no cover - onnxruntime ships with the extension
-        raise ModelError(f"onnxruntime is not available ({err}): reinstall the extension.") from None
-    _disable_telemetry(ort)
-    so = ort.SessionOptions()
-    if threads:
-        so.intra_op_num_threads = int(threads)
-        so.inter_op_num_threads = 1
-    so.log_severity_level = 3
-    try:
-        return ort.InferenceSession(path, so, providers=["CPUExecutionProvider"])
-    except Exception as err:  # onnxruntime raises its own exception types
-        raise ModelError(f"The pose model {os.path.basename(path)} cannot be loaded: {err}") from None
-
-
 class BlazePose:
     """The landmark model; the onnxruntime session is built once per (file, threads) and shared."""
 
     def __init__(self, model_path=None, threads=None):
         self.model_path = model_path or assets.verified_path("blazepose", MODEL_FILE)
         self.threads = threads
-        self.session = _session(self.model_path, threads)
+        self.session = shared_session(self.model_path, threads, "The pose model")
         self.input_name = self.session.get_inputs()[0].name
         self.output_names = [o.name for o in self.session.get_outputs()]
 

@@ -4,29 +4,11 @@ photo never gets a full-size float copy."""
 
 import numpy as np
 
+from ...geometry.image import box_downscale
 from . import blazepose as bp
 
 MASK_BAND_ROWS = 512  # rows of the full-resolution mask computed at once
 
-
-def box_downscale(img, f):
-    """Average f×f blocks (the trailing partial block is dropped); no full-size temporary.
-
-    Rows are summed first (a reduction over contiguous rows, fast), then the columns of the result,
-    which is only 1/f of the image."""
-    if f <= 1:
-        return img
-    h, w = img.shape[0] // f, img.shape[1] // f
-    tail = img.shape[2:]
-    c = int(np.prod(tail)) if tail else 1
-    out = np.empty((h, w) + tail, np.float32)
-    band = max(1, (64 << 20) // max(1, img.shape[1] * c * 4 * f))  # output rows per band (~64 MB read)
-    for r0 in range(0, h, band):
-        r1 = min(h, r0 + band)
-        rows = img[r0 * f : r1 * f, : w * f].reshape(r1 - r0, f, w * f * c).sum(axis=1, dtype=np.float32)
-        out[r0:r1] = rows.reshape(r1 - r0, w, f, *tail).sum(axis=2, dtype=np.float32)
-    out *= 1.0 / (f * f)
-    return out
 
 
 def _axis_weights(q, n):

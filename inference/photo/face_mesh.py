@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ... import asset_files as assets
-from ...texturing.bake import sample_pixels
+from ...geometry.image import sample_pixels
+from ..sessions import shared_session
 
 INPUT_SIZE = 192
 MODEL_FILE = "face_landmark.onnx"
@@ -65,10 +66,8 @@ class FaceLandmarker:
     """The face mesh model; its onnxruntime session is built once per (file, threads) and shared."""
 
     def __init__(self, model_path=None, threads=None):
-        from .blazepose import _session
-
         self.model_path = model_path or assets.verified_path("blazepose", MODEL_FILE)
-        self.session = _session(self.model_path, threads)
+        self.session = shared_session(self.model_path, threads, "The face mesh model")
         self.input_name = self.session.get_inputs()[0].name
         self.output_names = [o.name for o in self.session.get_outputs()]
 

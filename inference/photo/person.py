@@ -31,10 +31,11 @@ import numpy as np
 
 from ...errors import InputError, NoPersonError
 from . import blazepose as bp
-from .crops import box_downscale, paste_logits, sample_square
+from ...geometry.image import box_downscale
+from ...rigging.body.words import estimated_sentence
+from .crops import paste_logits, sample_square
 from .framing import bbox, largest_component, mask_components, outside_parts, user_mask_problem
 from .load import Photo, load_photo, mask_path_for
-from ..checks.quality import estimated_sentence
 
 WORK_SIDE = 1024  # long side of the working copy used for the search
 POSE_THRESHOLD = 0.5  # pose flag above which a crop holds a person

@@ -28,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ...errors import AssetError, InputError
+from ...geometry.align import nearest_rotation
 from . import skinning
 from .model import BodyModel
 
@@ -70,14 +71,6 @@ def interpolation_weights(values, anchors):
     w.reshape(-1, len(anchors))[rows, idx.ravel()] += alpha.ravel()
     return w
 
-
-def special_procrustes(M):
-    """Nearest rotations (…×3×3) to the matrices ``M`` in the Frobenius norm."""
-    U, _, Vt = np.linalg.svd(M)
-    d = np.sign(np.linalg.det(U @ Vt))
-    U = U.copy()
-    U[..., :, 2] *= d[..., None]
-    return U @ Vt
 
 
 class SparseBlendShapes(NamedTuple):
@@ -221,7 +214,7 @@ class AnnyModel(BodyModel):
         heads = self._head_template + np.einsum("...k,kjc->...jc", coeff, self._head_bs)
         tails = self._tail_template + np.einsum("...k,kjc->...jc", coeff, self._tail_bs)
         M = self._orient_template + np.einsum("...k,kjab->...jab", coeff, self._orient_bs)
-        return verts, heads, tails, special_procrustes(M)
+        return verts, heads, tails, nearest_rotation(M)
 
     def shaped(self, shape):
         verts, heads, _, _ = self.rest_state(shape)

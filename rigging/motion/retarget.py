@@ -29,7 +29,9 @@ import numpy as np
 from ...errors import InputError
 from . import bone_roles
 from . import bvh as bvh_mod
-from .bone_roles import NEXT, ROLES, SIDES, Skeleton, assign_roles  # noqa: F401  (re-exported)
+from .bone_roles import assign_roles  # noqa: F401  (re-exported)
+from . import skeleton as skeleton_mod
+from .skeleton import NEXT, ROLES, SIDES, Skeleton  # noqa: F401  (re-exported)
 from ...geometry.rotations import align_two, angle_between, mat_to_quat, quat_to_mat, slerp, swing
 from ...geometry.rotations import continuous_quats  # noqa: F401  (scene/mocap.py reads it from here)
 
@@ -91,7 +93,7 @@ def _bone_ends(skels, roles_pair, common):
     """Per role, for both skeletons: the rest vector its bone points along — to the joint of the next common
     role that is not on top of it in either skeleton (zero-length roots), else its tail, else the child that
     continues it. Returns two dicts role → vector; a role with no direction in one skeleton is left out."""
-    eps = [1e-3 * bone_roles._height(sk) for sk in skels]
+    eps = [1e-3 * bone_roles.skeleton_height(sk) for sk in skels]
     kids = [sk.children() for sk in skels]
     out = ({}, {})
     for r in common:
@@ -242,8 +244,8 @@ def retarget(clip, target, fps=None, progress=None):
 
     if progress:
         progress(0.8, "Root motion")
-    ls, lt = bone_roles.leg_length(src, s_roles), bone_roles.leg_length(target, t_roles)
-    units, _ = bone_roles.detect_units(ls)
+    ls, lt = skeleton_mod.leg_length(src, s_roles), skeleton_mod.leg_length(target, t_roles)
+    units, _ = skeleton_mod.detect_units(ls)
     if ls and lt:
         ratio = lt / ls
     else:

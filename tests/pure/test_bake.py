@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from character_from_photo.geometry import image as image_ops
 from character_from_photo.texturing import bake, decimate, uv_atlas
 
 SIZE = 1024
@@ -40,7 +41,7 @@ def baked(sphere):
 
 def _corner_errors(image, loop_uvs, faces, col):
     uv = loop_uvs.reshape(-1, 2)
-    got = bake.sample_image(image[:, :, :3], uv)
+    got = image_ops.sample_image(image[:, :, :3], uv)
     want = col[faces.reshape(-1)] * 255.0
     return np.abs(got - want).max(axis=1)
 

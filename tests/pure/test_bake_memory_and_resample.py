@@ -13,6 +13,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
+from character_from_photo.geometry import image as image_ops
 from character_from_photo.texturing import bake
 from character_from_photo.geometry.colour import linear_to_srgb, linear_to_srgb8, srgb_to_linear
 
@@ -95,5 +96,5 @@ def test_growing_is_bilinear_between_texel_centres():
     res = bake.resample_texture(_square_uvs(), src, 512)
     r, c = np.mgrid[0:512, 0:512] + 0.5
     xy = np.stack([c.ravel() / 2.0, r.ravel() / 2.0], 1)                 # new texel centres in source pixels
-    want = np.round(linear_to_srgb(bake.sample_pixels(lin, xy)) * 255).reshape(512, 512, 3)
+    want = np.round(linear_to_srgb(image_ops.sample_pixels(lin, xy)) * 255).reshape(512, 512, 3)
     assert np.abs(res.image[..., :3].astype(float) - want).max() <= 1.0

@@ -14,7 +14,7 @@ import pytest
 import bvh_writer as W
 import mocap_oracle as O
 from character_from_photo.errors import InputError
-from character_from_photo.rigging.motion import bone_roles, bvh, retarget
+from character_from_photo.rigging.motion import bone_roles, bvh, retarget, skeleton
 from character_from_photo.rigging.body import skinning
 
 TARGET_ROLES = W.TARGET_ROLES
@@ -220,7 +220,7 @@ def test_units_detected_from_leg_length(targets, units, name):
     res = retarget.retarget(bvh.parse_bvh(w.text), retarget.Skeleton.from_character(targets["builtin"]))
     assert res.source_units == name
     skel = retarget.Skeleton.from_clip(bvh.parse_bvh(w.text))
-    legs = bone_roles.leg_length(skel, bone_roles.assign_roles(skel).roles)
+    legs = skeleton.leg_length(skel, bone_roles.assign_roles(skel).roles)
     assert legs / units == pytest.approx(0.85, abs=0.1)
 
 

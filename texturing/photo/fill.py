@@ -50,6 +50,7 @@ centimetres instead of being copied onto the back.
 
 import numpy as np
 
+from ...geometry.mesh import laplacian, unique_edges
 from .parts import HEAD, PART_INDEX, PARTS, TORSO, compatible, mirror_part, part_coordinates
 
 BIN_M = 0.02        # metres along a part's axis per band of statistics
@@ -416,23 +417,6 @@ class Bands:
         return out
 
 
-def part_laplacian(verts, faces, parts):
-    """Sparse V×V Laplacian over the edges whose two ends are in the same part, edge weights 1/length²."""
-    import scipy.sparse as sp
-
-    f = np.asarray(faces, dtype=np.int64)
-    n = len(verts)
-    key = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    e = np.unique(key[:, 0] * n + key[:, 1])
-    i, j = e // n, e % n
-    keep = parts[i] == parts[j]
-    i, j = i[keep], j[keep]
-    w = 1.0 / np.maximum(np.sum((verts[i] - verts[j]) ** 2, axis=1), 1e-8)
-    A = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)).tocsr()
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    return sp.diags(deg) - A
-
-
 def fade_residual(L, known, residual, decay=DECAY_M):
     """The residual (V, C) at ``known`` vertices carried into the others, fading over ``decay`` metres."""
     import scipy.sparse as sp
@@ -461,7 +445,9 @@ def fill_colours(verts, faces, parts, axes, colours, conf, normals, heights=None
     seen = conf >= SEEN_CONF
     dominant = dominant_colours(verts, parts, axes, colours, seen, normals, heights, levels, hair, head_outline)
     dom = dominant[0]
-    L = part_laplacian(verts, faces, parts)
+    E = unique_edges(faces)
+    E = E[parts[E[:, 0]] == parts[E[:, 1]]]  # the fill never crosses from one part into another
+    L = laplacian(E, len(verts), 1.0 / np.maximum(np.sum((verts[E[:, 0]] - verts[E[:, 1]]) ** 2, axis=1), 1e-8))
     # only the garment's own variation (light, folds) fades into the unseen: a print, a dot or a strap at the rim is
     # not the garment's colour and carries nothing
     res = colours[seen] - dom[seen]

@@ -23,7 +23,7 @@ a large photo is made).
 
 import numpy as np
 
-from ..bake import sample_pixels
+from ...geometry.image import box_downscale, sample_pixels
 from ...geometry.colour import linear_to_srgb, srgb_to_linear
 
 REF_SIDE = 384
@@ -44,7 +44,6 @@ class LightDamping:
     def __init__(self, photo, mask, height_px):
         from scipy.ndimage import distance_transform_edt, median_filter
 
-        from ...inference.photo.person import box_downscale
 
         self.active = photo is not None and bool(mask.any())
         if not self.active:

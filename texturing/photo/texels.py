@@ -36,7 +36,7 @@ class TexelFill:
             parts, s, shade, res = self.parts, self.heights, self.shade, self.residual
         else:
             from ...geometry.mesh import vertex_normals
-            from ...rigging.weights import closest_points
+            from ...geometry.proximity import closest_points
 
             sf = np.asarray(source_faces, dtype=np.int64)
             c = closest_points(np.asarray(source_verts, np.float64), sf, np.asarray(verts, np.float64),

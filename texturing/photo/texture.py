@@ -32,9 +32,9 @@ from ...inference.photo import face_mesh
 from . import face as texture_face, fill as texture_fill, parts as texture_parts
 from .light import LightDamping
 from .texels import TexelFill
-from .visibility import Visibility, nearest
+from .visibility import Visibility
 from ...geometry.mesh import vertex_normals
-from ..bake import sample_pixels
+from ...geometry.image import nearest, sample_pixels
 
 NORMAL_AGREE = 0.3   # the standalone sampler's fill comes from vertices whose normals agree this much
 HAIR_ROWS = 3        # the outline's colour in the photo: at least this many pixels inside it…

@@ -25,7 +25,7 @@ import numpy as np
 from ...geometry.camera import project
 from ...geometry.raster import rasterize
 from . import parts as texture_parts
-from ..bake import sample_pixels
+from ...geometry.image import box_downscale, nearest, resample, sample_pixels
 
 MAX_RASTER = 2048       # long side of the visibility raster
 BAND_RASTER = 512       # long side of the raster the occlusion bands are computed on
@@ -43,14 +43,6 @@ OCCLUDER_FRAC = 0.05    # beyond the band, photo pixels of the occluder's colour
 OCCLUDER_TOL = 0.15     # …within this sRGB distance of the occluder's median colour are the occluder too…
 SHARED_FRAC = 0.2       # …unless this share of the pixels of the part behind has that colour as well
 
-
-def nearest(img, xy):
-    """Nearest-pixel lookup of ``img`` at continuous pixel coordinates ``xy`` (N, 2), and whether each is inside."""
-    H, W = img.shape[:2]
-    c = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, W - 1)
-    r = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, H - 1)
-    inside = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
-    return img[r, c], inside
 
 
 def owner_raster(verts, faces, parts, camera, H, W, scale):
@@ -137,12 +129,6 @@ def part_colours(photo, owner, min_pixels=30):
     return out
 
 
-def resample_photo(photo, H, W):
-    """The photo at the pixel centres of an H×W raster over the same view (bilinear)."""
-    Hp, Wp = photo.shape[:2]
-    yy, xx = np.meshgrid((np.arange(H) + 0.5) * Hp / H, (np.arange(W) + 0.5) * Wp / W, indexing="ij")
-    return sample_pixels(photo, np.stack([xx.ravel(), yy.ravel()], 1)).reshape(H, W, -1)
-
 
 class Visibility:
     """The photo camera's view of the posed character (see the module docstring); ``confidence`` tests points."""
@@ -175,14 +161,13 @@ class Visibility:
         for zb, ob in rasters:
             self.band |= occlusion_band(zb, ob, BAND_FRAC * hpx * sb)
         if photo is not None:
-            small = resample_photo(photo, Hb, Wb)
+            small = resample(photo, Hb, Wb)
             colours = part_colours(small, rasters[0][1])
             for zb, ob in rasters:
                 self.band |= occluder_coloured(small, zb, ob, OCCLUDER_FRAC * hpx * sb, colours)
         self.incompatible = incompatible_bits()
         # the mask's maps on a raster of at most MASK_RASTER (a 25-megapixel photo's mask is never distance-
         # transformed at full size): the eroded mask, the distance to the outline, the nearest background colour
-        from ...inference.photo.person import box_downscale
 
         fm = max(1, int(np.ceil(max(Hp, Wp) / MASK_RASTER)))      # an integer factor: box filters, no resampling
         sm = 1.0 / fm
