@@ -27,6 +27,9 @@ import numpy as np
 from ...inference.photo import face_mesh
 from ...geometry.camera import project
 
+from .tuning import (HEAD_MOTION_X_SCALE, INNER, MAX_SHIFT, MAX_SHIFT_OTHER, MIN_POINTS, MIN_VISIBILITY, OUTER,
+                     ROT_PRIOR_PX, SCALE_PRIOR_PX)
+
 # Anny template vertices whose mean is each facial feature (on the MakeHuman base mesh's own segmentation: the
 # nose's front-most vertex; the skin's vertices at the extreme ends of the eyelid openings and of the lips' parting
 # line, where a photo shows the corners;
@@ -43,12 +46,6 @@ FEATURES = (  # name, Anny vertices, BlazePose landmark, face mesh point
     ("mouth, left corner", (7256,), 9, face_mesh.MOUTH_LEFT),
     ("mouth, right corner", (527,), 10, face_mesh.MOUTH_RIGHT),
 )
-MIN_VISIBILITY = 0.5
-MIN_POINTS = 5
-MAX_SHIFT = {"face mesh": 0.8, "BlazePose": 0.35}  # largest correction, fraction of the face's size (eyes to mouth)
-ROT_PRIOR_PX = 20.0      # the head motion's priors: pixels of residual a radian of turn costs…
-SCALE_PRIOR_PX = 40.0    # …and a unit of log scale
-INNER, OUTER = 0.6, 1.0  # full correction inside INNER × the face's size from its centre, none beyond OUTER ×
 
 
 @dataclass
@@ -118,7 +115,7 @@ def _fit_head_motion(X, Q, w, camera, centre):
         uv, _ = project(HeadMotion.of(p, centre)(X), camera)
         return np.concatenate([((uv - Q) * sw).ravel(), ROT_PRIOR_PX * p[:3], [SCALE_PRIOR_PX * p[5]]])
 
-    p = least_squares(res, np.zeros(6), x_scale=np.array([0.05, 0.05, 0.05, 0.01, 0.01, 0.05])).x
+    p = least_squares(res, np.zeros(6), x_scale=np.array(HEAD_MOTION_X_SCALE)).x
     return HeadMotion.of(p, centre)
 
 
@@ -148,7 +145,7 @@ class FaceWarp:
         self.numbers.update(face_shift=float(shift),
                             face_residual_px=float(np.sqrt(np.average(np.sum((mapped - Q) ** 2, 1), weights=w))),
                             face_error_before_px=float(np.sqrt(np.average(np.sum((P - Q) ** 2, 1), weights=w))))
-        if shift > MAX_SHIFT.get(face.source, 0.35):
+        if shift > MAX_SHIFT.get(face.source, MAX_SHIFT_OTHER):
             return
         self.camera = camera
         self.centre = np.average(P, axis=0, weights=w)

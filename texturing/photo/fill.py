@@ -52,50 +52,14 @@ import numpy as np
 
 from .parts import HEAD, PART_INDEX, PARTS, TORSO, compatible, mirror_part, part_coordinates
 
-BIN_M = 0.02        # metres along a part's axis per band of statistics
-RIM_PERCENTILE = 90.0  # a part's seen azimuths: this percentile is its rim…
-RIM_FROM = 0.5      # …and a seen sample's weight in the side statistics rises from this fraction of it to 1 at it
-MIN_RIM_WEIGHT = 1.5  # a band with less side weight takes its neighbours' statistics
-LIGHT_RATIO = 1.8   # a seen colour is the side's garment if brighter or darker by less than this factor…
-HUE_TOL = 0.2      # …and its channels' log ratios differ from the side colour's by less than this
-FRONT_FLOOR = 0.1   # a garment's front colour: its seen colours weighted by cos azimuth plus this…
-MIN_FRONT_WEIGHT = 1.0  # …from the run's own bands when they weigh this much, else with the parts it joins
-MATCAP_BINS = 8             # the photo's light, measured in bins of the normal's camera-frame (x, y)…
-MIN_SHADE_SAMPLES = 5       # …with at least this many samples; its factor stays between these:
-SHADE_MIN, SHADE_MAX = 0.3, 1.5
-SHADE_PRIOR = 30            # a bin's factor is pulled towards 1 as if this many samples said 1…
-SHADE_DEADBAND = 0.05       # …and factors move this much towards 1 (within it: 1)
-SMOOTH_BANDS = 5
-DECAY_M = 0.04      # metres over which the seen residual fades into the unseen area
-SEEN_CONF = 0.5     # vertices at least this confident count as seen
-FACE_AZ = 30.0      # the face's skin: the head's seen colours within this azimuth of the camera
-HAIR_FROM = 0.6     # hair may hang over the torso above this fraction of the shoulders' height on its axis
-HIPS_BELOW = 0.4    # the torso's hips (which may take the thighs' garment) lie below this fraction of it
-INSERT_MAX_M = 0.15  # a run at most this long between two runs of one garment is a front feature (``_drop_inserts``)
+from .matcap import Matcap, weighted_median
+from .tuning import (BARE_HUE_TOL, BIN_M, DECAY_M, FACE_AZ, FALLBACK_GREY, FRONT_FLOOR, GARMENT_LOG_FLOOR, HAIR_FROM,
+                     HIPS_BELOW, HUE_TOL, INSERT_MAX_M, LIGHT_RATIO, MIN_BAND_SAMPLES, MIN_CHEST_SAMPLES,
+                     MIN_FACE_SAMPLES, MIN_FRONT_WEIGHT, MIN_RIM_WEIGHT, RIM_FROM, RIM_PERCENTILE, SEEN_CONF,
+                     SMOOTH_BANDS)
+
 HANDS = (PART_INDEX["hand.L"], PART_INDEX["hand.R"])
-BARE_HUE_TOL = 0.1   # the torso's side samples this close to the face's hue are bare arms (measured: bare arms 0.01-0.03 off,
-#                     a camel coat's sleeves 0.14, a beige blouse's 0.10)
 THIGHS = (PART_INDEX["upperleg.L"], PART_INDEX["upperleg.R"])
-
-
-def weighted_median(groups, values, weights, n_groups):
-    """Per-group weighted median of each column of ``values`` (N, C): (n_groups, C), and each group's total weight
-    (groups without samples get 0 and NaN)."""
-    C = values.shape[1]
-    out = np.full((n_groups, C), np.nan)
-    total = np.bincount(groups, weights=weights, minlength=n_groups)
-    if not len(groups):
-        return out, total
-    for c in range(C):
-        order = np.lexsort((values[:, c], groups))
-        g, v, w = groups[order], values[order, c], weights[order]
-        cum = np.cumsum(w)
-        start = np.searchsorted(g, np.arange(n_groups))          # first sample of each group
-        before = np.where(start > 0, cum[np.maximum(start - 1, 0)], 0.0)
-        pos = np.searchsorted(cum, before + 0.5 * total)          # first sample whose cumulative weight passes half
-        has = total > 0
-        out[has, c] = v[np.minimum(pos[has], len(v) - 1)]
-    return out, total
 
 
 def _drop_inserts(out, run, valid, top_open=False):
@@ -151,7 +115,7 @@ def _fill_bands(centres, out, valid, b, seen, colours, extra=(), extra_below=np.
         res[nearer] = colour
     for j in np.nonzero(~valid)[0]:          # a loop over a part's bands (tens), not over vertices
         mine = seen & (b == j)
-        if mine.sum() < 3:
+        if mine.sum() < MIN_BAND_SAMPLES:
             continue
         own = np.median(colours[mine], axis=0)
         below, above = k[k < j], k[k > j]
@@ -169,7 +133,7 @@ def same_garment(colours, ref, light_ratio=None, hue_tol=None):
     """(N,) bool: ``colours`` could be ``ref`` (both (N, 3) sRGB) under other light: in log space, the shift shared by
     the three channels (shading) is under ``light_ratio`` (default ``LIGHT_RATIO``) and what differs between the
     channels under ``hue_tol`` (default ``HUE_TOL``)."""
-    d = np.log(colours + 0.02) - np.log(ref + 0.02)
+    d = np.log(colours + GARMENT_LOG_FLOOR) - np.log(ref + GARMENT_LOG_FLOOR)
     shade = d.mean(axis=1)
     return (np.abs(shade) < np.log(light_ratio or LIGHT_RATIO)) & \
         (np.abs(d - shade[:, None]).max(axis=1) < (hue_tol or HUE_TOL))
@@ -225,51 +189,6 @@ def _luma(c):
     return c @ np.array([0.2126, 0.7152, 0.0722])
 
 
-class Matcap:
-    """The photo's light as a function of the surface's direction in the camera frame: the median brightness of
-    the seen garments against their front colour, in ``MATCAP_BINS``² bins of the normal's (x, y) (pulled towards 1
-    where few samples speak, ``SHADE_PRIOR``), holes filled from the nearest bins, smoothed, then moved
-    ``SHADE_DEADBAND`` towards 1 (within it: 1). A point facing away is shaded as the same direction turned to face the camera
-    (x mirrored): the back lit as a photo taken from behind under the same light would show it, so the rims meet
-    it without a step and the middle of the back is as bright as the middle of the front."""
-
-    def __init__(self, normals, ratio):
-        from scipy.ndimage import distance_transform_edt, uniform_filter
-
-        n = MATCAP_BINS
-        ij = self._bins(normals)
-        med, cnt = weighted_median(ij, np.asarray(ratio)[:, None], np.ones(len(ij)), n * n)
-        has = (cnt >= MIN_SHADE_SAMPLES).reshape(n, n)
-        grid = np.ones((n, n))
-        if has.any():
-            # towards 1 where few samples say otherwise
-            shrunk = 1.0 + (med[:, 0] - 1.0) * cnt / (cnt + SHADE_PRIOR)
-            grid = np.where(has, shrunk.reshape(n, n), np.nan)
-            _, (ri, ci) = distance_transform_edt(~has, return_indices=True)
-            grid = uniform_filter(grid[ri, ci], size=3, mode="nearest") - 1.0
-            # and no correction for a few per cent, after the smoothing (which would spread one bin's few per cent
-            # over its neighbours): a flat light stays flat, a real one loses the deadband without a step
-            grid = 1.0 + np.sign(grid) * np.maximum(np.abs(grid) - SHADE_DEADBAND, 0.0)
-        self.grid = np.clip(grid, SHADE_MIN, SHADE_MAX)
-
-    @staticmethod
-    def _bins(normals):
-        n = MATCAP_BINS
-        q = np.clip(((np.asarray(normals)[:, :2] + 1.0) * 0.5 * n).astype(np.int64), 0, n - 1)
-        return q[:, 1] * n + q[:, 0]
-
-    def __call__(self, normals):
-        """(N,) brightness factor for camera-frame unit normals (facing away: seen from behind), bilinear between
-        the bins' centres."""
-        from scipy.ndimage import map_coordinates
-
-        m = np.array(normals, dtype=np.float64)
-        away = m[:, 2] < 0
-        m[away, 0] *= -1.0
-        q = (m[:, :2] + 1.0) * 0.5 * MATCAP_BINS - 0.5          # bin coordinates, centres at integers
-        return map_coordinates(self.grid, [q[:, 1], q[:, 0]], order=1, mode="nearest")
-
-
 def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, levels=None, hair=None,
                      head_outline=None):
     """(V, 3) dominant colour of each vertex's part at its height along the part's axis, shaded by the photo's
@@ -296,15 +215,15 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
     # the face's skin: the head's seen colours facing the camera; hair that is not skin-coloured is not a garment of
     # the torso (long hair over the shoulders)
     head = np.nonzero((parts == HEAD) & seen & (az < FACE_AZ))[0]
-    skin = np.median(colours[head], axis=0) if len(head) >= 10 else None
+    skin = np.median(colours[head], axis=0) if len(head) >= MIN_FACE_SAMPLES else None
     bald = hair is None or (skin is not None and same_garment(np.asarray(hair)[None], skin[None])[0])
     # what is not the torso's garment at its sides: long hair over the shoulders, and skin of the face's very hue
     # (``BARE_HUE_TOL``: bare arms hanging beside it; a skin-toned coat's hue is further off) unless the torso's own
     # front is skin-coloured (a bare chest, a skin-toned top)
     not_torso = [(hair, HAIR_FROM * levels["shoulders"], None)] if not bald and "shoulders" in levels else []
     chest = np.nonzero((parts == TORSO) & seen & (az < FACE_AZ))[0]
-    if skin is not None and len(chest) >= 10 and not same_garment(np.median(colours[chest], axis=0)[None],
-                                                                  skin[None])[0]:
+    if skin is not None and len(chest) >= MIN_CHEST_SAMPLES and not same_garment(
+            np.median(colours[chest], axis=0)[None], skin[None])[0]:
         not_torso.append((skin, -np.inf, BARE_HUE_TOL))
     bands = {}
     pool_v, pool_p = [], []
@@ -378,7 +297,7 @@ def dominant_colours(verts, parts, axes, colours, seen, normals, heights=None, l
             if len(others) and same_garment(np.repeat(out, len(others), 0), np.tile(others, (len(out), 1))).any():
                 out[:] = skin
         prof[p] = (centres, out)
-    bands = Bands(prof, np.median(colours[seen], axis=0) if seen.any() else np.full(3, 0.5))
+    bands = Bands(prof, np.median(colours[seen], axis=0) if seen.any() else np.full(3, FALLBACK_GREY))
     shade = Matcap(normals[np.concatenate(lit)], np.concatenate(ratios))(normals) if lit else np.ones(len(verts))
     return bands(parts, s) * shade[:, None], bands, s, shade
 

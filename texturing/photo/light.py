@@ -26,15 +26,9 @@ import numpy as np
 from ..bake import sample_pixels
 from ...geometry.colour import linear_to_srgb, srgb_to_linear
 
-REF_SIDE = 384
-REF_COARSE = 4     # the reference median is taken on a copy this much coarser still
-REF_FRAC = 0.2
-MAX_PATCH = 0.35   # a highlight or a shadow covers less than this share of its surroundings
-MAX_STEEPNESS = 60.0  # a highlight's luminance changes by less than this × its peak per person height (a print: more)
-HI, HI_KEEP = 1.5, 0.25
-LO, LO_FULL, SHADOW_EXP = 0.5, 0.35, 0.4
-MAX_GAIN = 2.2
-SHADOW_HUE_TOL = 0.35
+from .tuning import (HI, HI_KEEP, LO, LO_FULL, MAX_GAIN, MAX_PATCH, MAX_STEEPNESS, REF_COARSE, REF_COARSE_MIN_WINDOW,
+                     REF_FRAC, REF_SIDE, SHADOW_EXP, SHADOW_HUE_TOL, SHADOW_LOG_FLOOR, STEEP_WINDOW_DIV)
+
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 
 
@@ -65,7 +59,7 @@ class LightDamping:
 
         size = max(3, int(round(REF_FRAC * height_px / f)) | 1)
         # the median on a copy REF_COARSE times smaller again (it is smooth at this scale), brought back bilinearly
-        g = max(1, min(REF_COARSE, size // 5))
+        g = max(1, min(REF_COARSE, size // REF_COARSE_MIN_WINDOW))
         coarse = box_downscale(small, g) if g > 1 else small
         cs = max(3, int(round(size / g)) | 1)
         med = np.stack([median_filter(coarse[..., c], size=cs, mode="nearest") for c in range(3)], -1)
@@ -82,7 +76,7 @@ class LightDamping:
         from scipy.ndimage import maximum_filter
         Y = np.exp(small) @ _LUMA
         gy, gx = np.gradient(Y)
-        k = max(3, size // 3) | 1
+        k = max(3, size // STEEP_WINDOW_DIV) | 1
         steep = maximum_filter(np.hypot(gx, gy), size=k, mode="nearest") / np.maximum(
             maximum_filter(Y, size=k, mode="nearest"), 1e-6) * height_px / f
         self.sharp = steep[..., None].astype(np.float32)
@@ -112,7 +106,7 @@ class LightDamping:
             Yr = np.maximum(rest @ _LUMA, 1e-6)
             out[hi] = rest * np.minimum(1.0, target / Yr)[:, None]
         # a shadow darkens the surroundings' own colour: same hue, much less light (a dark feature has its own hue)
-        d = np.log(lin + 0.004) - np.log(ref_lin + 0.004)
+        d = np.log(lin + SHADOW_LOG_FLOOR) - np.log(ref_lin + SHADOW_LOG_FLOOR)
         hue = np.abs(d - d.mean(axis=1, keepdims=True)).max(axis=1)
         lo = (r < LO) & (hue < SHADOW_HUE_TOL) & (sample_pixels(self.dark, q)[:, 0] < MAX_PATCH)
         if on_head is not None:

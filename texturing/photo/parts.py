@@ -13,6 +13,8 @@ import numpy as np
 
 from ...rigging.body.parts import HEAD, PART_INDEX, PARTS, TORSO, bone_parts as _bone_parts_by_name
 
+from .tuning import HEAD_AXIS_M
+
 ADJACENT = {("head", "torso")} | {pair for s in (".L", ".R") for pair in
                                   (("torso", "upperarm" + s), ("upperarm" + s, "lowerarm" + s),
                                    ("lowerarm" + s, "hand" + s), ("torso", "upperleg" + s),
@@ -65,7 +67,7 @@ def part_axes(joint_names, joints, head_up=None):
             out[i] = out[TORSO] if i > TORSO else (joints.min(0), joints.max(0))
     if head_up is not None and "neck01" in names:
         u = np.asarray(head_up, dtype=np.float64)
-        out[HEAD] = joints[names.index("neck01")], joints[names.index("neck01")] + 0.2 * u / np.linalg.norm(u)
+        out[HEAD] = joints[names.index("neck01")], joints[names.index("neck01")] + HEAD_AXIS_M * u / np.linalg.norm(u)
     return out
 
 

@@ -36,12 +36,9 @@ from .visibility import Visibility, nearest
 from ...geometry.mesh import vertex_normals
 from ..bake import sample_pixels
 
-NORMAL_AGREE = 0.3   # the standalone sampler's fill comes from vertices whose normals agree this much
-HAIR_ROWS = 3        # the outline's colour in the photo: at least this many pixels inside it…
-INSIDE_FROM, INSIDE_TO = 0.0025, 0.006  # …read from this to this fraction of the person's height inside…
-BG_LIKE, BG_OUT = 0.08, 3  # …where not this close to the colour BG_OUT pixels outside the mask
-HAIR_REACH = 0.3     # …found this fraction of the fitted head's height above it at most
-OUTLINE_REACH = 0.4  # the head's outline at a height: at most this × the head's width beyond the fitted head
+from .tuning import (BG_LIKE, BG_OUT, BG_SEARCH_PX, FACE_DEPTH_TOL, HAIR_DOWN, HAIR_REACH, HAIR_ROWS, HEAD_COLUMNS,
+                     HEAD_MIN_PX, INSIDE_FROM, INSIDE_MIN_PX, INSIDE_TO, MIN_HAIR_COLUMNS, MIN_HAIR_SAMPLES,
+                     NORMAL_AGREE, OUTLINE_REACH, SAMPLER_NEIGHBOURS)
 
 
 @dataclass
@@ -113,7 +110,7 @@ class SurfaceTexture:
         if self._tree is None:
             from scipy.spatial import cKDTree
             self._tree = cKDTree(self._verts)
-        d, idx = self._tree.query(positions, k=6)
+        d, idx = self._tree.query(positions, k=SAMPLER_NEIGHBOURS)
         agree = np.einsum("nc,nkc->nk", normals, self._normals[idx]) > NORMAL_AGREE
         agree[:, 0] |= ~agree.any(axis=1)
         w = agree / np.maximum(d, 1e-6)
@@ -165,7 +162,7 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
     def visible(points):   # the head's facial points the z-buffer shows
         uv, z = project(points, camera)
         zb, inside = nearest(vis.zbuf, uv * vis.s)
-        return inside & (z <= zb + 0.02)
+        return inside & (z <= zb + FACE_DEPTH_TOL)
     warp = texture_face.FaceWarp(face, camera, visible)
     tex = SurfaceTexture(vertex_colors=None, seen=None, parts=parts, axes=axes, _verts=verts, _normals=normals, _vis=vis,
                          _photo=photo, _warp=warp, _light=LightDamping(photo, mask, vis.height_px))
@@ -214,15 +211,15 @@ def top_of_head_colour(vis, photo, mask):
     or a bald scalp; a camera at chest height hardly sees the top of the head itself, only its outline). None when the
     head is not in view."""
     rows, cols = np.nonzero(vis.owner == texture_parts.HEAD)
-    if len(rows) < 20:
+    if len(rows) < HEAD_MIN_PX:
         return None
     r0, r1 = rows.min() / vis.s, rows.max() / vis.s
-    c0, c1 = np.percentile(cols, [20, 80]) / vis.s
-    r0, r1 = int(max(r0 - HAIR_REACH * (r1 - r0), 0)), int(r0 + 0.5 * (r1 - r0))
+    c0, c1 = np.percentile(cols, HEAD_COLUMNS) / vis.s
+    r0, r1 = int(max(r0 - HAIR_REACH * (r1 - r0), 0)), int(r0 + HAIR_DOWN * (r1 - r0))
     c0, c1 = int(c0), int(c1) + 1
     sub = mask[r0:r1, c0:c1]
     has = sub.any(axis=0)
-    if has.sum() < 3:
+    if has.sum() < MIN_HAIR_COLUMNS:
         return None
     first = np.argmax(sub, axis=0)[has] + r0
     cc = np.arange(c0, c1)[has]
@@ -230,14 +227,14 @@ def top_of_head_colour(vis, photo, mask):
     rr = (first[:, None] + steps[None]).ravel()
     cc = np.repeat(cc, len(steps))
     px = _person_colours(photo, mask, rr, cc)
-    return np.median(px, axis=0) if len(px) >= 5 else None
+    return np.median(px, axis=0) if len(px) >= MIN_HAIR_SAMPLES else None
 
 
 def _inside_steps(vis):
     """Pixel offsets inside the mask's edge at which the outline's colour is read: past the edge's blend (which
     grows with the photo: a person mask upsampled from the model's 256² is soft), ``INSIDE_FROM`` to
     ``INSIDE_TO`` of the person's height in, at least ``HAIR_ROWS`` pixels from the second."""
-    a = max(2, int(round(INSIDE_FROM * vis.height_px)))
+    a = max(INSIDE_MIN_PX, int(round(INSIDE_FROM * vis.height_px)))
     b = max(a + HAIR_ROWS, int(round(INSIDE_TO * vis.height_px)))
     return np.arange(a, b)
 
@@ -253,8 +250,8 @@ def _person_colours(photo, mask, rr, cc):
     px = photo[rr, cc]
     if not len(px):
         return px
-    r0, c0 = max(rr.min() - 64, 0), max(cc.min() - 64, 0)
-    sub = mask[r0:rr.max() + 65, c0:cc.max() + 65]
+    r0, c0 = max(rr.min() - BG_SEARCH_PX, 0), max(cc.min() - BG_SEARCH_PX, 0)
+    sub = mask[r0:rr.max() + BG_SEARCH_PX + 1, c0:cc.max() + BG_SEARCH_PX + 1]
     if (~sub).any():
         from scipy.ndimage import distance_transform_edt
         _, (ri, ci) = distance_transform_edt(sub, return_indices=True)

@@ -27,21 +27,9 @@ from ...geometry.raster import rasterize
 from . import parts as texture_parts
 from ..bake import sample_pixels
 
-MAX_RASTER = 2048       # long side of the visibility raster
-BAND_RASTER = 512       # long side of the raster the occlusion bands are computed on
-MASK_RASTER = 2048      # long side of the raster the person mask's maps are computed on
-DEPTH_TOL = 0.01        # metres behind the z-buffer's front surface still counted as seen
-SLOPE_CAP = 0.02        # metres: most the z-buffer's slope over a pixel adds to the tolerance
-ERODE_FRAC = 0.006      # mask erosion, fraction of the person's height (at least 2 px)
-COS_SEEN = 0.12         # n·view below this: not seen
-COS_FULL = 0.35         # n·view above this: full confidence in the photo colour
-BG_BAND_FRAC = 0.03     # within this fraction of the person's height from the mask's outline…
-BG_TOL = 0.08           # …a sample this close to the nearest background colour is treated as background
-BAND_FRAC = 0.015       # occlusion band around a non-adjacent part in front, fraction of the person's height
-BEHIND = 0.05           # metres: a non-adjacent part up to this far behind still makes a band
-OCCLUDER_FRAC = 0.05    # beyond the band, photo pixels of the occluder's colour this close (fraction of height)…
-OCCLUDER_TOL = 0.15     # …within this sRGB distance of the occluder's median colour are the occluder too…
-SHARED_FRAC = 0.2       # …unless this share of the pixels of the part behind has that colour as well
+from .tuning import (BAND_FRAC, BAND_RASTER, BEHIND, BG_BAND_FRAC, BG_TOL, COS_FULL, COS_SEEN, DEPTH_TOL, ERODE_FRAC,
+                     ERODE_MIN_PX, MASK_RASTER, MAX_RASTER, OCCLUDER_FRAC, OCCLUDER_TOL, PART_COLOUR_MIN_PX,
+                     SHARED_FRAC, SLOPE_CAP)
 
 
 def nearest(img, xy):
@@ -127,7 +115,7 @@ def incompatible_bits():
     return np.array([sum(1 << h for h in range(len(ok)) if not ok[p, h]) for p in range(len(ok))], np.int32)
 
 
-def part_colours(photo, owner, min_pixels=30):
+def part_colours(photo, owner, min_pixels=PART_COLOUR_MIN_PX):
     """Median photo colour of the pixels each part owns (parts with at least ``min_pixels``)."""
     out = {}
     for p in np.unique(owner):
@@ -188,7 +176,7 @@ class Visibility:
         sm = 1.0 / fm
         self.sm = sm
         m = mask if fm == 1 else box_downscale(mask.astype(np.float32), fm) >= 0.5
-        k = max(2, int(round(ERODE_FRAC * hpx)))
+        k = max(ERODE_MIN_PX, int(round(ERODE_FRAC * hpx)))
         self.photo = photo
         self.bg_band = BG_BAND_FRAC * hpx
         self.edge_dist = None
