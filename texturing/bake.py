@@ -35,11 +35,11 @@ from ..errors import InputError
 from ..geometry.mesh import vertex_normals
 from ..geometry.colour import linear_to_srgb8, srgb_to_linear
 
+from .tuning import (BATCH_TEXELS as _BATCH_TEXELS, CHUNK_TEXELS, GUTTER_ROWS as _GUTTER_ROWS, SAMPLER_CHUNK_TEXELS,
+                     SCAN_ROW_COST)
+
 VALID_SIZES = (256, 512, 1024, 2048, 4096)
-_BATCH_TEXELS = 1 << 21
 _EDGE_EPS = 1e-6
-CHUNK_TEXELS = 1 << 18   # texels interpolated / sampled at once: a few MB of float64 per array
-_GUTTER_ROWS = 256       # rows of the gutter fill's index arithmetic at once
 
 
 @dataclass
@@ -127,7 +127,7 @@ class _Layout:
         face_map = np.full(h * w, -1, dtype=np.int32)
         hsum = np.cumsum(bh[tris])
         n_rows_total = int(hsum[-1]) if len(hsum) else 0
-        row_budget = max(_BATCH_TEXELS // 16, 1)
+        row_budget = max(_BATCH_TEXELS // SCAN_ROW_COST, 1)
         start = done = 0
         while start < len(tris):
             end = max(int(np.searchsorted(hsum, done + row_budget, side="right")), start + 1)
@@ -325,7 +325,7 @@ def texel_surface(texels, verts, faces, normals=None):
     return _surface(verts, faces, normals, texels.face, texels.bary)
 
 
-def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progress=None, chunk=1 << 18,
+def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progress=None, chunk=SAMPLER_CHUNK_TEXELS,
                  texels=None, under=None):
     """Bake colours given by ``sampler(positions (N, 3), normals (N, 3), face_index (N,))`` per texel.
 

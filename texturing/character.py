@@ -5,10 +5,11 @@ from dataclasses import replace
 
 from ..errors import InputError
 from . import bake, decimate, uv_atlas
+from .tuning import DEFAULT_TARGET_FACES, GUTTER_PX
 
 
-def texture_character(character, texture_size=2048, target_faces=40000, sampler=None, sampler_verts=None,
-                      gutter_px=4, progress=None):
+def texture_character(character, texture_size=2048, target_faces=DEFAULT_TARGET_FACES, sampler=None, sampler_verts=None,
+                      gutter_px=GUTTER_PX, progress=None):
     """Decimate, unwrap and bake a ``rigging.character.Character``; returns a new record with ``loop_uvs``
     (F, 3, 2) and ``texture`` (H, W, 4) uint8 sRGB, row 0 = top.
 

@@ -21,7 +21,7 @@ from ..geometry.colour import linear_to_srgb, srgb_to_linear
 from ..geometry.mesh import vertex_normals
 from ..rigging.weights import closest_points
 
-DEFAULT_TARGET_FACES = 40000
+from .tuning import DECIMATE_AGGRESSIVENESS, DEFAULT_TARGET_FACES
 
 
 @dataclass
@@ -96,7 +96,7 @@ def blend_vertex_colors(corner_colors, bary):
 
 
 def decimate(verts, faces, target_faces=DEFAULT_TARGET_FACES, skin_indices=None, skin_weights=None,
-             vertex_colors=None, max_influences=4, aggressiveness=7.0, progress=None):
+             vertex_colors=None, max_influences=4, aggressiveness=DECIMATE_AGGRESSIVENESS, progress=None):
     """Quadric decimation to about ``target_faces`` faces, attributes carried to the new vertices.
 
     A mesh that already has at most ``target_faces`` faces is returned unchanged (attributes copied).

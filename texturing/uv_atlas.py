@@ -35,9 +35,9 @@ from scipy.sparse.csgraph import connected_components
 
 from ..errors import InputError, InternalError
 
-# xatlas's estimate of texels per unit for a requested resolution overshoots: the packed atlas came out
-# ~1.35-1.45x the requested size in our measurements; the first request allows for it, repacks correct it.
-_PACK_OVERSHOOT = 1.4
+from .tuning import (AIM_GROW, AIM_SHRINK, CHART_MAX_ITERATIONS, GUTTER_PX, MAX_CHART_AREA_FRACTION, MAX_PART_FACES,
+                     PACK_OVERSHOOT as _PACK_OVERSHOOT, PADDING_LARGE_ABOVE, PADDING_TEXELS, PADDING_TEXELS_LARGE,
+                     PADDING_TRIES, REPACK_TRIES, SIDE_FROM)
 
 
 @dataclass
@@ -107,8 +107,8 @@ def _split_faces(centroids, max_part_faces):
     return done
 
 
-def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fraction=1 / 96,
-                padding_texels=None, rotate_charts=True, max_part_faces=6000, progress=None):
+def build_atlas(verts, faces, texture_size=2048, gutter_px=GUTTER_PX, max_chart_area_fraction=MAX_CHART_AREA_FRACTION,
+                padding_texels=None, rotate_charts=True, max_part_faces=MAX_PART_FACES, progress=None):
     """Charts + packing for a triangle mesh. Returns a ``UVAtlas`` (per-corner UVs on the original faces)."""
     import xatlas
 
@@ -125,12 +125,12 @@ def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fra
     tri = verts[faces]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
     co = xatlas.ChartOptions()
-    co.max_iterations = 1
+    co.max_iterations = CHART_MAX_ITERATIONS
     if max_chart_area_fraction:
         co.max_chart_area = float(area * max_chart_area_fraction)
 
     if padding_texels is None:  # big textures: 1 texel at half the side keeps packing as cheap as at 2048
-        padding_texels = 2 if texture_size <= 2048 else 1
+        padding_texels = PADDING_TEXELS if texture_size <= PADDING_LARGE_ABOVE else PADDING_TEXELS_LARGE
     # xatlas leaves at least 2 * padding (+1) of its texels between charts. Pick the packed atlas side S so
     # that 2 * padding texels of it are 2 * gutter_px texels of the final texture: S = padding * R / gutter.
     target_side = padding_texels * texture_size / float(gutter_px)
@@ -180,11 +180,11 @@ def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fra
 
     tried_res, tried_side = resolution, side
     side_res = resolution  # the packing resolution that gave the accepted side
-    for _ in range(6):
-        if atlas.atlas_count == 1 and 0.85 * target_side <= side <= target_side:
+    for _ in range(REPACK_TRIES):
+        if atlas.atlas_count == 1 and SIDE_FROM * target_side <= side <= target_side:
             break
         # the side grows about linearly with the requested resolution: aim from the last attempt
-        tried_res *= (0.96 if tried_side > target_side else 0.99) * target_side / tried_side
+        tried_res *= (AIM_SHRINK if tried_side > target_side else AIM_GROW) * target_side / tried_side
         re = repack(tried_res, padding_texels)
         tried_side = max(re.width, re.height)
         if re.atlas_count == 1 and better(tried_side, side):
@@ -193,7 +193,7 @@ def build_atlas(verts, faces, texture_size=2048, gutter_px=4, max_chart_area_fra
             uvs = uv2.astype(np.float64) * (re.width, re.height)
             side, atlas, side_res = tried_side, re, tried_res
             utilization = float(re.utilization) * re.width * re.height
-    for _ in range(3):  # still too big: more padding at the same packing resolution until the gap is enough
+    for _ in range(PADDING_TRIES):  # still too big: more padding at the same packing resolution until the gap is enough
         if side <= padding_texels * texture_size / float(gutter_px):
             break
         padding_texels += 1
