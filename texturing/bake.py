@@ -35,11 +35,11 @@ from ..geometry.mesh import vertex_normals
 from ..geometry.colour import linear_to_srgb8, srgb_to_linear
 from ..geometry.raster import barycentric_planes, face_map
 
+from .tuning import (BATCH_TEXELS as _BATCH_TEXELS, CHUNK_TEXELS, GUTTER_ROWS as _GUTTER_ROWS, SAMPLER_CHUNK_TEXELS,
+                     SCAN_ROW_COST)
+
 VALID_SIZES = (256, 512, 1024, 2048, 4096)
-_BATCH_TEXELS = 1 << 21
 _EDGE_EPS = 1e-6
-CHUNK_TEXELS = 1 << 18   # texels interpolated / sampled at once: a few MB of float64 per array
-_GUTTER_ROWS = 256       # rows of the gutter fill's index arithmetic at once
 
 
 @dataclass
@@ -98,7 +98,7 @@ class _Layout:
         px = uv[:, :, 0] * w
         py = (1.0 - uv[:, :, 1]) * h
         self.A, self.B, self.C, _ = planes = barycentric_planes(px, py)
-        self.face_map = face_map(px, py, h, w, _EDGE_EPS, max(_BATCH_TEXELS // 16, 1), planes=planes,
+        self.face_map = face_map(px, py, h, w, _EDGE_EPS, max(_BATCH_TEXELS // SCAN_ROW_COST, 1), planes=planes,
                                  progress=lambda f: _report(progress, 0.5 * f, "Rasterising UVs"))
         self._covered = None
 
@@ -270,7 +270,7 @@ def texel_surface(texels, verts, faces, normals=None):
     return _surface(verts, faces, normals, texels.face, texels.bary)
 
 
-def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progress=None, chunk=1 << 18,
+def bake_sampler(loop_uvs, faces, verts, sampler, size=2048, normals=None, progress=None, chunk=SAMPLER_CHUNK_TEXELS,
                  texels=None, under=None):
     """Bake colours given by ``sampler(positions (N, 3), normals (N, 3), face_index (N,))`` per texel.
 
