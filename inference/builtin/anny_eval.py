@@ -8,6 +8,7 @@ from functools import lru_cache
 import numpy as np
 
 from ...rigging.body import skinning
+from .tuning import PAIR_MIN_WEIGHT
 
 
 class FastAnny:
@@ -48,7 +49,7 @@ class FastAnny:
         R = sp.csr_matrix(reg)
         # pairs (k, j) with Σ_v r_kv w_vj ≠ 0
         RW = (R @ sp.csr_matrix(W)).tocoo()
-        keep = np.abs(RW.data) > 1e-9
+        keep = np.abs(RW.data) > PAIR_MIN_WEIGHT
         self.pair_k = RW.row[keep]
         self.pair_j = RW.col[keep]
         self.pair_w = RW.data[keep]

@@ -38,11 +38,11 @@ from .anny_eval import fast_anny
 from ...geometry.camera import default_camera, project, scaled_camera
 from ...geometry.raster import downscale_mask, iou, person_height_px, silhouette
 from .shape_search import shape_from_silhouette
+from .tuning import (BONE_TIP_M, FALLBACK_DEPTH_M, HINGE_WEIGHT, JACOBIAN_STEP, LANDMARK_WEIGHT_FACE,
+                     LANDMARK_WEIGHT_FOOT, LANDMARK_WEIGHT_HAND, LENGTH_WEIGHT, MAX_NFEV, MIN_DEPTH_M,
+                     PHENOTYPE_MARGIN, POSE_PRIOR, RETRY_3D_FACTOR, RETRY_GAIN, RETRY_MAX_NFEV, RETRY_REPROJ_PCT,
+                     SHAPE_PRIOR, SILHOUETTE_SIDE, SOFT_L1_SCALE, VIS_FLOOR, VISIBLE_MIN, WEIGHT_3D)
 
-VIS_FLOOR = 0.05
-RETRY_REPROJ_PCT = 1.5  # 2D error (% of height) above which the fit is retried with less trust in the 3D landmarks
-RETRY_3D_FACTOR = 0.3
-RETRY_GAIN = 0.8        # the retry is kept when it cuts the 2D error to this fraction or less
 ADULT_AGE = 0.67  # Anny's "young" adult anchor
 
 # BlazePose landmark → model point.  ("kp", name) = Anny keypoint regressor, ("joint", bone) = bone head.
@@ -59,9 +59,9 @@ LANDMARK_MAP = {
 }
 # relative trust of each landmark in the 2D term (hands and face are less reliable than the big joints)
 LANDMARK_WEIGHT = {i: 1.0 for i in LANDMARK_MAP}
-LANDMARK_WEIGHT.update({i: 0.5 for i in (0, 2, 5, 7, 8)})
-LANDMARK_WEIGHT.update({i: 0.35 for i in range(17, 23)})
-LANDMARK_WEIGHT.update({i: 0.6 for i in range(29, 33)})
+LANDMARK_WEIGHT.update({i: LANDMARK_WEIGHT_FACE for i in (0, 2, 5, 7, 8)})
+LANDMARK_WEIGHT.update({i: LANDMARK_WEIGHT_HAND for i in range(17, 23)})
+LANDMARK_WEIGHT.update({i: LANDMARK_WEIGHT_FOOT for i in range(29, 33)})
 
 # Optimised joints: rotation vectors in world-aligned axes (skinning convention). Spine/neck rotations are
 # shared by several bones (each gets the same fraction), so a bend spreads over the chain.
@@ -178,15 +178,15 @@ class _Problem:
         len_w = np.linalg.norm(vec_w, axis=-1)
         # directions (carry depth and twist), measured as 0.2 m bone tips, and one overall scale (height)
         dirs = vec_m / np.maximum(len_m, 1e-9)[..., None] - (vec_w / np.maximum(len_w, 1e-9)[:, None])[None]
-        r3d = (0.2 * dirs * self.wbone[None, :, None]).reshape(len(X), -1)
+        r3d = (BONE_TIP_M * dirs * self.wbone[None, :, None]).reshape(len(X), -1)
         wl = self.wbone ** 2
         scale = np.log(np.sum(wl * len_m, axis=1) / max(np.sum(wl * len_w), 1e-9))
-        r3d = np.concatenate([r3d, 0.3 * scale[:, None]], axis=1)
+        r3d = np.concatenate([r3d, LENGTH_WEIGHT * scale[:, None]], axis=1)
         aa = X[:, 3:self.n_pose]
         Bn = len(X)
         g_aa = aa.reshape(Bn, -1, 3)
         off_axis = np.einsum("gab,ngb->nga", self.hinge, g_aa).reshape(Bn, -1)
-        rprior = np.concatenate([aa, weights.get("hinge", 3.0) * off_axis], axis=1)
+        rprior = np.concatenate([aa, weights.get("hinge", HINGE_WEIGHT) * off_axis], axis=1)
         sprior = X[:, self.n_pose + 3:] - 0.5
         return np.concatenate([weights["2d"] * r2d, weights["3d"] * r3d,
                                weights["pose"] * rprior, weights["shape"] * sprior], axis=1)
@@ -253,15 +253,15 @@ def _solve_translation(prob, X):
     A = np.concatenate([A1 * w[:, None], A2 * w[:, None]])
     b = np.concatenate([b1 * w, b2 * w])
     t, *_ = np.linalg.lstsq(A, b, rcond=None)
-    if -(p[:, 2].mean() + t[2]) < 0.3:  # behind or at the camera: fall back to a safe distance
-        t[2] = -(3.0 + p[:, 2].mean())
+    if -(p[:, 2].mean() + t[2]) < MIN_DEPTH_M:  # behind or at the camera: fall back to a safe distance
+        t[2] = -(FALLBACK_DEPTH_M + p[:, 2].mean())
     return t
 
 
 def _jacobian(prob, weights):
     """Forward-difference Jacobian of the residuals, all perturbations evaluated in one batch."""
     def jac(x):
-        h = 1e-6
+        h = JACOBIAN_STEP
         Xb = np.repeat(x[None], prob.n + 1, axis=0)
         Xb[1:] += np.eye(prob.n) * h
         Xb[1:, prob.n_pose + 3:] = np.where(Xb[1:, prob.n_pose + 3:] > 1.0, x[prob.n_pose + 3:] - h,
@@ -315,20 +315,21 @@ def fit_body(person, model=None, options=None, progress=None, cancel=None):
     X[prob.n_pose:prob.n_pose + 3] = _solve_translation(prob, X)
     report(0.15, "Fitting the body")
 
-    weights = {"2d": 1.0, "3d": float(options.get("weight_3d", 1.0)), "pose": float(options.get("pose_prior", 0.1)),
-               "shape": 0.05, "hinge": float(options.get("hinge", 3.0))}
+    weights = {"2d": 1.0, "3d": float(options.get("weight_3d", WEIGHT_3D)),
+               "pose": float(options.get("pose_prior", POSE_PRIOR)),
+               "shape": SHAPE_PRIOR, "hinge": float(options.get("hinge", HINGE_WEIGHT))}
     lb = np.full(prob.n, -np.inf)
     ub = np.full(prob.n, np.inf)
     lb[prob.n_pose + 3:] = 0.0
     ub[prob.n_pose + 3:] = 1.0
-    X[prob.n_pose + 3:] = np.clip(X[prob.n_pose + 3:], 1e-3, 1 - 1e-3)
+    X[prob.n_pose + 3:] = np.clip(X[prob.n_pose + 3:], PHENOTYPE_MARGIN, 1 - PHENOTYPE_MARGIN)
 
     def fun(x):
         return prob.residuals(x[None], weights)[0]
 
     jac = _jacobian(prob, weights)
 
-    sol = least_squares(fun, X, jac=jac, bounds=(lb, ub), loss="soft_l1", f_scale=0.02, max_nfev=60,
+    sol = least_squares(fun, X, jac=jac, bounds=(lb, ub), loss="soft_l1", f_scale=SOFT_L1_SCALE, max_nfev=MAX_NFEV,
                         x_scale="jac", tr_solver="lsmr")
     X = sol.x
     nfev = int(sol.nfev)
@@ -338,7 +339,8 @@ def fit_body(person, model=None, options=None, progress=None, cancel=None):
     if err0 > RETRY_REPROJ_PCT and not options.get("weight_3d"):
         weights_lo = dict(weights, **{"3d": weights["3d"] * RETRY_3D_FACTOR})
         sol2 = least_squares(lambda x: prob.residuals(x[None], weights_lo)[0], X, jac=_jacobian(prob, weights_lo),
-                             bounds=(lb, ub), loss="soft_l1", f_scale=0.02, max_nfev=40, x_scale="jac",
+                             bounds=(lb, ub), loss="soft_l1", f_scale=SOFT_L1_SCALE, max_nfev=RETRY_MAX_NFEV,
+                             x_scale="jac",
                              tr_solver="lsmr")
         nfev += int(sol2.nfev)
         if _reproj_pct(prob, sol2.x, vis, hpx) < RETRY_GAIN * err0:
@@ -348,7 +350,7 @@ def fit_body(person, model=None, options=None, progress=None, cancel=None):
     R, t, shapes = prob.unpack(X[None])
     rotmats, trans, shape = R[0], t[0], shapes[0]
     faces = model.faces
-    sil_scale = float(options.get("silhouette_scale", min(1.0, 256.0 / max(W, H))))
+    sil_scale = float(options.get("silhouette_scale", min(1.0, SILHOUETTE_SIDE / max(W, H))))
     cam_small = scaled_camera(camera, int(round(W * sil_scale)), int(round(H * sil_scale)))
     mask_small = downscale_mask(mask, cam_small["height"], cam_small["width"])
     if options.get("shape_from_silhouette", True) and mask.any():
@@ -363,12 +365,12 @@ def fit_body(person, model=None, options=None, progress=None, cancel=None):
     reproj = float(np.sum(err * v) / max(np.sum(v), 1e-9))
     sil = silhouette(verts, faces, cam_small)
     names = [n for n in _landmark_names()]
-    low = [names[i] for i in range(33) if vis[i] < 0.5]
+    low = [names[i] for i in range(33) if vis[i] < VISIBLE_MIN]
     numbers = {
         "reproj_px": reproj,
         "reproj_pct": 100.0 * reproj / hpx,
         "silhouette_iou": iou(sil, mask_small),
-        "visibility": {"mean": float(vis.mean()), "n_visible": int((vis >= 0.5).sum()), "low": low},
+        "visibility": {"mean": float(vis.mean()), "n_visible": int((vis >= VISIBLE_MIN).sum()), "low": low},
         "person_height_px": hpx,
         "fit_seconds": time.perf_counter() - t0,
         "optimizer_nfev": nfev,

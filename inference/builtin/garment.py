@@ -13,7 +13,7 @@ cannot be one of them. Instead:
 2. Built: one ring of vertices per row of the photo from the waist to the hem. Each ring is an ellipse in the camera
    frame whose left and right ends project exactly onto the garment's outline in that row (the person pixels of the
    trunk, not of an arm hanging beside it) and whose depth is the legs' depth, grown in proportion to how far the
-   outline flares beyond them (``DEPTH_RATIO``). Open at the waist (tucked inside the hips) and at the hem.
+   outline flares beyond them (``GARMENT_DEPTH_RATIO``). Open at the waist (tucked inside the hips) and at the hem.
 3. Skinned: the waist follows the pelvis (``root``); lower down the weight moves onto the thighs, split by each
    vertex's side of the body with a smooth blend across the middle, so walking moves the garment without tearing
    it or stretching it through the legs.
@@ -28,27 +28,11 @@ import numpy as np
 
 from ...rigging.body.parts import PARTS
 from ...geometry.camera import project
-
-MIN_BRIDGED = 0.12       # bridged rows needed, fraction of the hip-to-ankle height in the photo
-BRIDGE_FILL = 0.85       # a row is bridged when this much of the gap between the legs is person…
-OPEN_FILL = 0.5          # …and open (the legs seen apart) when less than this is
-HEM_PROBE = 0.04         # rows (fraction of hip-to-ankle height) compared above and below a hem
-UNSEEN_MAX = 0.08        # a garment's bridge may pass this long (fraction of hip-to-ankle) where the legs touch
-BRIDGE_START_MAX = 0.55  # a bridge that only begins below the knees is calves or feet held together, not a garment
-FLARE_FRAC = 0.03        # where the legs overlap in the view: an outline reaching this far beyond both legs…
-FLARE_TOL = 0.005        # …(and nowhere more than this inside them; fractions of the height) is a garment
-MIN_GAP_PX = 3           # narrower gaps say nothing (legs together)
-HEM_NARROWING = 0.92     # below the knees, an outline this much narrower than above it is past the hem
-DEPTH_RATIO = 0.6        # depth growth per unit of lateral growth beyond the legs
-DEPTH_MARGIN = 0.01      # metres of ease in front of and behind the legs
-ENVELOPE_M = 0.03        # metres of photo rows over which the legs' per-row extremes are taken
-ROWS = 12                # at least this many rings…
-ROW_SPACING_M = 0.02     # …and at most this far apart
-SEGMENTS = 72
-WAIST_TUCK = 0.9         # the top ring's size relative to the hips there (tucked inside the body surface)
-PELVIS_FADE = 0.5       # fraction of the garment's length over which the weight moves from the pelvis to the thighs
-SIDE_BLEND = 2.5         # half-width (in hip half-widths) of the blend between the two thighs across the middle
-REST_RADIUS = (0.2, 0.28)  # metres: in the rest pose a garment's flare eases off from the first to at most the second
+from .tuning import (BRIDGE_FILL, BRIDGE_START_MAX, DEPTH_MARGIN, ENVELOPE_M, FLARE_FRAC, FLARE_TOL, GAP_START_FRAC,
+                     GARMENT_DEPTH_RATIO, HEM_NARROWING, HEM_PROBE, HEM_PROBE_MIN_ROWS, KNEE_FRAC, MIN_BRIDGED,
+                     MIN_GAP_PX, MIN_GARMENT_ROWS, MIN_LEG_FRAC, OPEN_FILL, PELVIS_FADE, PROFILE_SMOOTH_DIV,
+                     PROFILE_SMOOTH_MIN, REST_RADIUS, ROW_SPACING_M, ROWS, SEGMENTS, SIDE_BLEND, SMOOTH_K, UNSEEN_MAX,
+                     WAIST_ABOVE_FRAC, WAIST_RING_T, WAIST_TUCK)
 
 _LEFT = tuple(PARTS.index(p) for p in ("upperleg.L", "lowerleg.L", "foot.L"))
 _RIGHT = tuple(PARTS.index(p) for p in ("upperleg.R", "lowerleg.R", "foot.R"))
@@ -64,7 +48,7 @@ class Garment:
     numbers: dict = field(default_factory=dict)
 
 
-def _smooth(x, k=3):
+def _smooth(x, k=SMOOTH_K):
     from scipy.ndimage import uniform_filter1d
 
     return uniform_filter1d(np.asarray(x, dtype=np.float64), size=2 * k + 1, mode="nearest")
@@ -92,7 +76,7 @@ def _runs_from(ok, centre):
 def _ends_in_hem(width, stop, leg_px):
     """A garment ends in a hem: the person ends there (floor length), or the outline narrows below it (baggy trousers
     that part lower down keep their width)."""
-    d = max(2, int(HEM_PROBE * leg_px))
+    d = max(HEM_PROBE_MIN_ROWS, int(HEM_PROBE * leg_px))
     if stop >= len(width) - d:
         return True
     above = np.median(width[max(0, stop - 2 * d):max(1, stop - d // 2)])
@@ -144,9 +128,9 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     y_hip = 0.5 * (hip_l[1] + hip_r[1])
     y_ank = max(ank_l[1], ank_r[1])
     leg_px = y_ank - y_hip
-    if leg_px < 0.15 * person_px:
+    if leg_px < MIN_LEG_FRAC * person_px:
         return None
-    r0 = int(np.clip(np.ceil(y_hip + 0.08 * leg_px), 0, H - 1))
+    r0 = int(np.clip(np.ceil(y_hip + GAP_START_FRAC * leg_px), 0, H - 1))
     body_rows = np.nonzero(mask.any(axis=1))[0]
     r1 = int(min(H - 1, body_rows[-1] if len(body_rows) else y_ank))   # a long dress reaches past the ankles
     if r1 <= r0:
@@ -195,11 +179,11 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     end = stop - 1
     # a floor-length garment stops where its outline narrows sharply below the knees (the shoes under the hem)
     run_max = np.maximum.accumulate(width)
-    knee = np.searchsorted(rows, y_hip + 0.5 * leg_px)
+    knee = np.searchsorted(rows, y_hip + KNEE_FRAC * leg_px)
     narrow = np.nonzero((np.arange(len(rows)) >= knee) & (width < HEM_NARROWING * run_max))[0]
     if len(narrow) and narrow[0] - 1 < end:
         end = max(int(narrow[0]) - 1, 0)
-    top = max(0, int(round(y_hip - 0.1 * leg_px)))
+    top = max(0, int(round(y_hip - WAIST_ABOVE_FRAC * leg_px)))
     n_rows = end + 1
     ys = np.concatenate([np.arange(top, r0), rows[:n_rows]]).astype(np.float64)
     # rows between the waist and the first garment row: the person's own outline there (hips and waist), at most as
@@ -213,7 +197,7 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     lo_all = np.concatenate([wlo, lo[:n_rows]]).astype(np.float64)
     hi_all = np.concatenate([whi, hi[:n_rows]]).astype(np.float64)
     valid = (lo_all >= 0) & (hi_all >= lo_all)
-    if valid.sum() < 4:
+    if valid.sum() < MIN_GARMENT_ROWS:
         return None
     ys, lo_all, hi_all = ys[valid], lo_all[valid], hi_all[valid]
     owned = np.zeros((H, W), bool)
@@ -256,14 +240,14 @@ def build_garment(found, body_verts, vparts, camera):
     env = 2 * max(1, int(round(0.5 * ENVELOPE_M * f / max(float(np.median(dmin)), 1e-3)))) + 1
     dmin, umin = (minimum_filter1d(x, env, mode="nearest") for x in (dmin, umin))
     dmax, umax = (maximum_filter1d(x, env, mode="nearest") for x in (dmax, umax))
-    w = max(2, len(ys) // 20)
+    w = max(PROFILE_SMOOTH_MIN, len(ys) // PROFILE_SMOOTH_DIV)
     zc = _smooth(0.5 * (dmin + dmax), w)
     rz = _smooth(0.5 * (dmax - dmin), w) + DEPTH_MARGIN
     rx_leg = _smooth(0.5 * (umax - umin), w) * zc / f
     xl = (_smooth(lo) - 0.5 - cx) * zc / f               # pixel edges: the run lo..hi covers [lo, hi + 1)
     xr = (_smooth(hi) + 1.5 - cx) * zc / f
     xc, rx = 0.5 * (xl + xr), 0.5 * (xr - xl)
-    rz = rz + DEPTH_RATIO * np.maximum(rx - rx_leg, 0.0)
+    rz = rz + GARMENT_DEPTH_RATIO * np.maximum(rx - rx_leg, 0.0)
     Y = (cy - (ys + 0.5)) * zc / f
     # rings spaced evenly along the profile (height and radius together): dense where the garment flares fast
     arc = np.concatenate([[0.0], np.cumsum(np.sqrt(np.diff(Y) ** 2 + np.diff(rx) ** 2 + np.diff(rz) ** 2))])
@@ -273,7 +257,7 @@ def build_garment(found, body_verts, vparts, camera):
     yq = np.interp(sq, arc, ys + 0.5)
     xc, rx, zc, rz = (np.interp(sq, arc, x) for x in (xc, rx, zc, rz))
     # the waist ring tucks inside the hips
-    tuck = np.where(tq < 0.08, WAIST_TUCK, 1.0)
+    tuck = np.where(tq < WAIST_RING_T, WAIST_TUCK, 1.0)
     rx, rz = rx * tuck, rz * tuck
     a = np.linspace(0.0, 2 * np.pi, SEGMENTS, endpoint=False)
     # each ring lies in the plane through the camera and its photo row; its left and right ends at the legs' depth

@@ -10,6 +10,7 @@ import numpy as np
 from ...geometry.mesh import vertex_normals
 from ...geometry.rotations import mat_to_aa, rodrigues
 from .fit import fit_evaluator
+from .tuning import LIMB_LOOSE_M, LIMB_MAX_DEG, LIMB_MIN_VERTS, LIMB_OWN_FRAC
 
 # Limb segments re-posed against the silhouette-shaped surface, parents first: (rotated bone, bones whose vertices
 # the segment owns). Their rotation is what explains a limb's shift in the photo; left to the surface step as
@@ -17,8 +18,6 @@ from .fit import fit_evaluator
 LIMB_SEGMENTS = tuple((f"{b}.{s}", (f"{b}.{s}", f"{b[:-1]}2.{s}") if b[-1] == "1" else (f"{b}.{s}",))
                       for s in ("L", "R")
                       for b in ("upperleg01", "lowerleg01", "foot", "upperarm01", "lowerarm01", "wrist"))
-LIMB_MAX_DEG = 25.0      # largest correction of one segment
-LIMB_LOOSE_M = 0.03      # outward growth above this (a loose garment) counts less in the limb's rotation
 
 
 def refine_limbs(fit, model, surface_verts, max_deg=LIMB_MAX_DEG):
@@ -44,8 +43,8 @@ def refine_limbs(fit, model, surface_verts, max_deg=LIMB_MAX_DEG):
         j = names.index(bone)
         cols = [names.index(o) for o in owners if o in names]
         w = Wt[:, cols].sum(axis=1) * loose
-        sel = w > 0.5 * w.max() if w.max() > 0 else np.zeros(len(w), bool)
-        if sel.sum() < 20:
+        sel = w > LIMB_OWN_FRAC * w.max() if w.max() > 0 else np.zeros(len(w), bool)
+        if sel.sum() < LIMB_MIN_VERTS:
             continue
         h = joints[j]
         x, y, ww = verts[sel] - h, target[sel] - h, w[sel][:, None]

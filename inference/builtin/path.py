@@ -45,10 +45,7 @@ from ...texturing.photo import texture as builtin_texture
 from ...rigging.body.parts import vertex_parts
 from .garment import build_garment, find_lower_garment, garment_weights, relax_rest
 from ...geometry.raster import downscale_mask, iou, silhouette
-
-WARN_REPROJ_PCT = 3.0
-WARN_IOU = 0.85
-WARN_VISIBLE = 20
+from .tuning import IOU_SIDE, UNTEXTURED_GREY, WARN_IOU, WARN_REPROJ_PCT, WARN_VISIBLE
 
 
 @dataclass
@@ -175,14 +172,14 @@ def reconstruct_builtin(photo, person, options=None, progress=None):
         faces = np.concatenate([faces, garment.faces + n_body])
     t_surf = time.perf_counter()
     tex = None
-    colours = np.full((len(verts), 3), 0.5)
+    colours = np.full((len(verts), 3), UNTEXTURED_GREY)
     sampler = None
     if options.texture:
         tex = builtin_texture.texture_fitted_surface(verts, faces, photo.rgb, person, fit, model, n_body=n_body,
                                                      progress=_stage(progress, 0.8, 1.0))
         colours, sampler = tex.vertex_colors, tex.sampler
     t_tex = time.perf_counter()
-    sil = silhouette(verts, faces, fit.camera, scale=min(1.0, 1024 / max(mask.shape)))
+    sil = silhouette(verts, faces, fit.camera, scale=min(1.0, IOU_SIDE / max(mask.shape)))
     m_small = downscale_mask(mask, *sil.shape)
     numbers = dict(fit.numbers)
     numbers["body_iou"] = numbers.pop("silhouette_iou")

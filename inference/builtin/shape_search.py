@@ -8,9 +8,7 @@ import os
 import numpy as np
 
 from ...geometry.raster import silhouette
-
-OUTSIDE_PENALTY = 1.5
-SILHOUETTE_SEARCH = (("gender", (0.1, 0.5, 0.9)), ("weight", (0.1, 0.3, 0.5, 0.7, 0.9)), ("muscle", (0.2, 0.5, 0.8)))
+from .tuning import OUTSIDE_PENALTY, SEARCH_MIN_GAIN, SEARCH_REFINE_STEPS, SEARCH_THREADS, SILHOUETTE_SEARCH
 
 
 def mask_score(fm, shape, rotmats, trans, mask_small, cam_small, faces):
@@ -32,7 +30,7 @@ def shape_from_silhouette(fm, shape, rotmats, trans, mask_small, cam_small, face
     names = fm.model.phenotype_names
     best_shape = shape.copy()
     best = mask_score(fm, best_shape, rotmats, trans, mask_small, cam_small, faces)[0]
-    with ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1))) as pool:
+    with ThreadPoolExecutor(max_workers=max(1, min(SEARCH_THREADS, os.cpu_count() or 1))) as pool:
         def pick(i, values):
             nonlocal best, best_shape
             cands = []
@@ -42,12 +40,12 @@ def shape_from_silhouette(fm, shape, rotmats, trans, mask_small, cam_small, face
                 cands.append(s)
             scores = pool.map(lambda s: mask_score(fm, s, rotmats, trans, mask_small, cam_small, faces)[0], cands)
             for s, score in zip(cands, list(scores)):
-                if score > best + 1e-4:
+                if score > best + SEARCH_MIN_GAIN:
                     best, best_shape = score, s
 
         for name, grid in SILHOUETTE_SEARCH:
             i = names.index(name)
             pick(i, grid)
-            for step in (0.1, 0.05):  # refine around the best value
+            for step in SEARCH_REFINE_STEPS:  # refine around the best value
                 pick(i, [c for c in (best_shape[i] - step, best_shape[i] + step) if 0.0 <= c <= 1.0])
     return best_shape

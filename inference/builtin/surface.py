@@ -33,17 +33,8 @@ from ...errors import CancelledError
 from ...geometry.camera import project, scaled_camera, unproject_offset
 from ...geometry.raster import downscale_mask, iou, rasterize
 from ...geometry.mesh import vertex_normals
-
-WORK_SIDE = 640          # long side of the working raster
-ROUNDS = 4
-RIM_COS = 0.45           # |n · view| below this: a rim candidate
-MAX_OFFSET_FRAC = 0.25   # largest outward march, fraction of the person's height in pixels
-SMOOTH = 1.0             # Laplacian weight against the rim constraints
-ANCHOR = 1e-3            # weak pull of unconstrained vertices to zero displacement
-RIGID_STIFFNESS = 25.0   # edge weight inside ``rigid`` regions
-RIGID_CONSTRAINED = True  # rigid regions still follow the silhouette (stiffly)
-UNFOLD_ITERATIONS = 10   # relaxation passes over folded faces
-DEPTH_RATIO = 0.6        # depth growth of front/back per unit of lateral growth of the rim
+from .tuning import (ANCHOR, DEPTH_RATIO, FRAME_MARGIN_PX, MAX_OFFSET_FRAC, MIN_OFFSET_PX, RIGID_CONSTRAINED,
+                     RIGID_STIFFNESS, RIM_AHEAD_PX, RIM_COS, RIM_NEAR_PX, ROUNDS, SMOOTH, UNFOLD_ITERATIONS, WORK_SIDE)
 
 
 @dataclass
@@ -82,7 +73,8 @@ def _sample(img, xy):
     return out
 
 
-_DISK2 = np.add.outer(np.arange(-2, 3) ** 2, np.arange(-2, 3) ** 2) <= 4
+_DISK2 = np.add.outer(np.arange(-RIM_NEAR_PX, RIM_NEAR_PX + 1) ** 2,
+                      np.arange(-RIM_NEAR_PX, RIM_NEAR_PX + 1) ** 2) <= RIM_NEAR_PX ** 2
 
 
 def _rim_targets(verts, normals, faces, mask, cam, max_px, dist_to_mask, owner=None, vpart=None):
@@ -105,10 +97,11 @@ def _rim_targets(verts, normals, faces, mask, cam, max_px, dist_to_mask, owner=N
     p = uv[idx]
     # within 2 px (Euclidean) of the render's outline: not in the render eroded by a radius-2 disk
     near = ~_sample(binary_erosion(sil, _DISK2, border_value=1), p)
-    ahead = np.stack([p + n2 * s for s in (1.5, 2.5)], axis=1)
+    ahead = np.stack([p + n2 * s for s in RIM_AHEAD_PX], axis=1)
     free = ~_sample(sil, ahead).any(axis=1)
     # a rim outside the photo (a body cut off at the frame edge) has no silhouette to follow: it keeps the body's
-    inside = (p[:, 0] >= 1.0) & (p[:, 0] <= W - 1.0) & (p[:, 1] >= 1.0) & (p[:, 1] <= H - 1.0)
+    inside = ((p[:, 0] >= FRAME_MARGIN_PX) & (p[:, 0] <= W - FRAME_MARGIN_PX) & (p[:, 1] >= FRAME_MARGIN_PX)
+              & (p[:, 1] <= H - FRAME_MARGIN_PX))
     keep = near & free & inside
     idx, n2, p = idx[keep], n2[keep], p[keep]
     steps = np.arange(1, int(max_px) + 1, dtype=np.float64)
@@ -225,7 +218,7 @@ def shape_surface(verts, faces, mask, camera, options=None, progress=None, cance
     cam, m, person_px = working_grid(mask, camera, work_side)
     H, W = m.shape
     dist_to_mask = distance_transform_edt(~m).astype(np.float32)
-    max_px = max(4, int(MAX_OFFSET_FRAC * person_px))
+    max_px = max(MIN_OFFSET_PX, int(MAX_OFFSET_FRAC * person_px))
     n = len(verts0)
     rigid = np.zeros(n, bool) if rigid is None else np.asarray(rigid, dtype=bool)
     L = laplacian(faces, n, np.where(rigid, RIGID_STIFFNESS, 1.0))
