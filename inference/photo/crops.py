@@ -5,8 +5,7 @@ photo never gets a full-size float copy."""
 import numpy as np
 
 from . import blazepose as bp
-
-MASK_BAND_ROWS = 512  # rows of the full-resolution mask computed at once
+from .tuning import MASK_BAND_ROWS, PASTE_GRID_FACTOR
 
 
 def box_downscale(img, f):
@@ -80,7 +79,7 @@ def paste_logits(logits, cx, cy, side, shape, out_mask=None, band=MASK_BAND_ROWS
     px1, py1 = min(int(np.ceil(x0 + side)), W), min(int(np.ceil(y0 + side)), H)
     if px1 <= px0 or py1 <= py0:
         return mask
-    k = max(1, int(side // (4 * n)))
+    k = max(1, int(side // (PASTE_GRID_FACTOR * n)))
     xs = np.arange(px0, px1, k)
     qx = (xs + 0.5 * k - x0) * (n / side) - 0.5
     xj0, xj1, wx0, wx1 = _axis_weights(np.clip(qx, 0, n - 1), n)

@@ -5,8 +5,8 @@ The model takes a 192×192 RGB crop in [0, 1] of an upright face filling most of
 crop pixels and a face-presence logit (``conv2d_21``, ``conv2d_31``; checked against the TFLite interpreter,
 tests/pure/test_face_mesh_parity.py). BlazePose's face landmarks (eyes, ears, mouth corners) give the first crop,
 like mediapipe's pose-to-face tracking: centred between the eyes and the mouth, turned so the eyes are level, its
-side ``ROI_SCALE`` × the face's size; the crop is then taken again from the face mesh's own points (their box
-grown by ``REFINE_SCALE``, mediapipe's landmarks-to-ROI rule) ``REFINE_STEPS`` times, which is where most of the
+side ``FACE_ROI_SCALE`` × the face's size; the crop is then taken again from the face mesh's own points (their box
+grown by ``REFINE_SCALE``, mediapipe's landmarks-to-ROI rule) ``FACE_REFINE_STEPS`` times, which is where most of the
 accuracy comes from.
 """
 
@@ -16,15 +16,11 @@ import numpy as np
 
 from ... import asset_files as assets
 from ...texturing.bake import sample_pixels
+from .tuning import EYES_MOUTH_FACTOR, FACE_REFINE_STEPS, FACE_ROI_SCALE, MIN_FACE_PX, MIN_PRESENCE, REFINE_SCALE
 
 INPUT_SIZE = 192
 MODEL_FILE = "face_landmark.onnx"
 N_POINTS = 468
-ROI_SCALE = 2.4        # crop side / max(eye-to-eye, 1.3 × eyes-to-mouth) from BlazePose
-REFINE_SCALE = 1.5     # crop side / the face mesh points' box (mediapipe's face ROI rule)
-REFINE_STEPS = 2
-MIN_PRESENCE = 0.5
-MIN_FACE_PX = 24       # smaller faces (eyes to mouth in pixels, × 2) are not worth a crop
 
 # face mesh indices of features the texture aligns (the subject's left and right, as BlazePose names them)
 RIGHT_EYE_OUTER, RIGHT_EYE_INNER, LEFT_EYE_INNER, LEFT_EYE_OUTER = 33, 133, 362, 263
@@ -92,9 +88,9 @@ def _roi_from_pose(lm):
     eyes_l, eyes_r = lm[2], lm[5]
     mouth = 0.5 * (lm[9] + lm[10])
     eyes = 0.5 * (eyes_l + eyes_r)
-    size = max(np.linalg.norm(eyes_l - eyes_r), 1.3 * np.linalg.norm(eyes - mouth))
+    size = max(np.linalg.norm(eyes_l - eyes_r), EYES_MOUTH_FACTOR * np.linalg.norm(eyes - mouth))
     d = eyes_l - eyes_r            # the subject's right eye is on the image's left in a frontal view
-    return 0.5 * (eyes + mouth), ROI_SCALE * size, float(np.arctan2(d[1], d[0]))
+    return 0.5 * (eyes + mouth), FACE_ROI_SCALE * size, float(np.arctan2(d[1], d[0]))
 
 
 def _roi_from_mesh(pts):
@@ -116,12 +112,12 @@ def detect_face_mesh(photo_rgb, landmarks2d, visibility=None, model=None):
     if visibility is not None and np.min(np.asarray(visibility)[[2, 5, 9, 10]]) < MIN_PRESENCE:
         return None
     centre, side, angle = _roi_from_pose(lm)
-    if side < ROI_SCALE * MIN_FACE_PX / 2:
+    if side < FACE_ROI_SCALE * MIN_FACE_PX / 2:
         return None
     model = model or default_model()
     photo = np.asarray(photo_rgb)
     pts = None
-    for _ in range(1 + REFINE_STEPS):
+    for _ in range(1 + FACE_REFINE_STEPS):
         M = _crop_frame(centre, side, angle)
         p, presence = model.points(crop(photo, M))
         if presence < MIN_PRESENCE:

@@ -4,6 +4,8 @@ a user mask holds, whether a user mask covers the person found, and which body p
 import numpy as np
 
 from . import blazepose as bp
+from .tuning import (COVER_GROW, COVER_MIN, COVER_MIN_LANDMARKS, FRAMING_MASK_SIDE, MIN_COMPONENT_FRAC,
+                     OUTSIDE_MARGIN, VISIBLE_MIN)
 
 
 def largest_component(mask):
@@ -24,11 +26,11 @@ def bbox(mask):
     return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
 
 
-def mask_components(mask, min_frac=0.15):
+def mask_components(mask, min_frac=MIN_COMPONENT_FRAC):
     """Number of connected regions in a user mask at least min_frac the size of the largest."""
     from scipy import ndimage
 
-    small = mask[:: max(1, max(mask.shape) // 512), :: max(1, max(mask.shape) // 512)]
+    small = mask[:: max(1, max(mask.shape) // FRAMING_MASK_SIDE), :: max(1, max(mask.shape) // FRAMING_MASK_SIDE)]
     labels, n = ndimage.label(small)
     if n <= 1:
         return n
@@ -41,8 +43,6 @@ def mask_components(mask, min_frac=0.15):
 _LEG = ((("hip",), "leg"), (("knee",), "leg from the knee down"), (("ankle",), "leg below the knee"),
         (("heel", "foot_index"), "foot"))
 _ARM = ((("shoulder",), "arm"), (("elbow",), "arm from the elbow down"), (("wrist",), "hand"))
-OUTSIDE_MARGIN = 0.01
-COVER_MIN = 0.6  # a user mask must hold this share of the person's clearly visible body landmarks
 _BODY_LANDMARKS = (0, 11, 12, 13, 14, 15, 16, 23, 24, 25, 26, 27, 28)
 
 
@@ -85,13 +85,13 @@ def user_mask_problem(mask, landmarks2d, visibility, size):
 
     xy = np.asarray(landmarks2d, dtype=np.float64)[list(_BODY_LANDMARKS)]
     vis = np.asarray(visibility)[list(_BODY_LANDMARKS)]
-    keep = (vis >= 0.5) & ~_outside(xy, size, 0.0)
-    if keep.sum() < 4:
+    keep = (vis >= VISIBLE_MIN) & ~_outside(xy, size, 0.0)
+    if keep.sum() < COVER_MIN_LANDMARKS:
         return None  # too little of the person is clearly seen to judge the mask
-    step = max(1, int(np.ceil(max(mask.shape) / 512)))
+    step = max(1, int(np.ceil(max(mask.shape) / FRAMING_MASK_SIDE)))
     small = mask[::step, ::step]
     # a landmark a little outside a tight mask (a wrist at the outline) still counts
-    grown = ndimage.binary_dilation(small, iterations=max(1, int(0.02 * max(small.shape))))
+    grown = ndimage.binary_dilation(small, iterations=max(1, int(COVER_GROW * max(small.shape))))
     ij = np.clip((xy[keep][:, ::-1] / step).astype(np.int64), 0, np.array(small.shape) - 1)
     inside = grown[ij[:, 0], ij[:, 1]]
     if inside.mean() >= COVER_MIN:

@@ -21,23 +21,10 @@ import os
 import numpy as np
 
 from ...errors import InputError
+from .tuning import (CUTOUT_MAIN_REGION, CUTOUT_MIN_OPAQUE, CUTOUT_MIN_TRANSPARENT, GREY_HI, GREY_LO, MASK_CHECK_SIDE,
+                     MASK_MAX_GREY, MAX_DECODE_PIXELS, MAX_PIXELS, MIN_SIDE, UPRIGHT_DECODE_AREA)
 
 PHOTO_EXTENSIONS = (".png", ".jpg", ".jpeg", ".webp", ".tif", ".tiff")
-MIN_SIDE = 64  # smaller images cannot hold a 128 px person
-MAX_PIXELS = 100_000_000  # above this Pillow's decompression-bomb guard is right to refuse
-# JPEGs larger than this are decoded at half (or a quarter…) size by the decoder's own DCT scaling: nothing
-# downstream uses more (the person stage works on ≤ 1024 px, the texture is at most 4096² for the whole body),
-# and a 24-megapixel phone photo then reads in a fraction of the time and memory
-MAX_DECODE_PIXELS = 16_000_000
-
-# a cut-out: at least this share of the frame transparent and this share opaque …
-CUTOUT_MIN_TRANSPARENT = 0.10
-CUTOUT_MIN_OPAQUE = 0.01
-# … its largest opaque region holding this share of the opaque pixels (one person, not confetti) …
-CUTOUT_MAIN_REGION = 0.7
-# … and few pixels in between (soft edges are fine, a translucent wash is not)
-MASK_MAX_GREY = 0.05  # share of the frame with values between 10 % and 90 %
-MASK_CHECK_SIDE = 512  # masks are judged on a copy this size (connected regions, grey share)
 
 
 class Photo:
@@ -191,7 +178,7 @@ def upright_image(path, max_side=None):
     ``max_side`` on its long side when given). For previews and the camera background."""
     from PIL import Image
 
-    img, _, _ = _open_image(path, max_pixels=4 * max_side * max_side if max_side else None)
+    img, _, _ = _open_image(path, max_pixels=UPRIGHT_DECODE_AREA * max_side * max_side if max_side else None)
     rgb_img, _ = _split_alpha(img)
     out = _to_srgb(rgb_img, path, [], {})
     if max_side and max(out.size) > max_side:
@@ -221,7 +208,7 @@ def _region_share(binary):
 
 def _grey_share(values):
     v = values.astype(np.float32) / 255.0
-    return float(((v > 0.1) & (v < 0.9)).mean())
+    return float(((v > GREY_LO) & (v < GREY_HI)).mean())
 
 
 def alpha_mask_problem(alpha):

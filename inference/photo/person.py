@@ -35,19 +35,11 @@ from .crops import box_downscale, paste_logits, sample_square
 from .framing import bbox, largest_component, mask_components, outside_parts, user_mask_problem
 from .load import Photo, load_photo, mask_path_for
 from ..checks.quality import estimated_sentence
-
-WORK_SIDE = 1024  # long side of the working copy used for the search
-POSE_THRESHOLD = 0.5  # pose flag above which a crop holds a person
-MIN_PERSON_PX = 128  # shorter people cannot give usable landmarks
-ROI_SCALE = 2.5  # side of the ROI / distance hip centre → scale point (mediapipe: 2 × 1.25)
-REFINE_STEPS = 2
-MIN_FILL = 0.35  # landmarks of a confirmed person span at least this fraction of their ROI
-TIGHT_FILL = 0.6  # below this the ROI is tightened around the landmarks (see _tighten)
-MAX_PEOPLE = 6
-MAX_PASSES = 160  # bounds the search on photos without anyone in them
-LEVEL_RATIO = 0.6  # side of one search level / the previous one
-FINE_LEVEL_WINDOWS = 30  # a level with more windows than this looks for one person, not for everyone
-MIN_WINDOW_FRACTION = 1.0 / 7.0  # the finest search windows are at least this share of the frame's short side
+from .tuning import (BODY_PAD_X, BODY_PAD_Y, FINE_LEVEL_WINDOWS, LEVEL_RATIO, MAX_COVERED, MAX_PASSES, MAX_PEOPLE,
+                     MIN_FILL, MIN_OTHER_HEIGHT, MIN_PERSON_PX, MIN_WINDOW_FRACTION, OTHER_PERSON_SCALES,
+                     POSE_THRESHOLD, REFINE_STEPS, ROI_MIN_EXTENT, ROI_MIN_SIDE, ROI_SCALE, SECOND_OPINION_SCALE,
+                     SQUARE_TOL, TIGHT_FILL, TIGHTEN_EDGE_PX, TIGHTEN_SCALE, TIGHTEN_STEPS, USER_MASK_SCALE,
+                     WINDOW_PER_PERSON, WINDOW_STEPS_PER_SIDE, WORK_SIDE)
 
 
 class PersonResult:
@@ -105,7 +97,7 @@ class _Estimate:
         side = ROI_SCALE * float(np.hypot(*(p - c)))
         # guard against a degenerate scale point: never smaller than the landmarks' extent
         ext = self.xy.max(0) - self.xy.min(0)
-        side = max(side, 1.1 * float(ext.max()), 8.0)
+        side = max(side, ROI_MIN_EXTENT * float(ext.max()), ROI_MIN_SIDE)
         return float(c[0]), float(c[1]), side
 
     def seg_box(self):
@@ -136,7 +128,7 @@ class _Estimate:
         """Rough box around the body from the landmarks, with room for the top of the head and feet."""
         lo, hi = self.xy.min(0), self.xy.max(0)
         h = hi[1] - lo[1]
-        pad = np.array([0.12 * h, 0.15 * h])
+        pad = np.array([BODY_PAD_X * h, BODY_PAD_Y * h])
         return np.concatenate([lo - pad, hi + pad])
 
 
@@ -167,7 +159,7 @@ def _refine(run, est, steps=REFINE_STEPS):
         nxt = run(est.next_roi())
         if nxt.score < POSE_THRESHOLD and i == 0:
             b = est.body_box()  # second opinion: a square around the landmarks
-            side = 1.15 * float(max(b[2] - b[0], b[3] - b[1]))
+            side = SECOND_OPINION_SCALE * float(max(b[2] - b[0], b[3] - b[1]))
             nxt = run(((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0, side))
         if not nxt.plausible():
             return _tighten(run, est) if i > 0 else None
@@ -175,7 +167,7 @@ def _refine(run, est, steps=REFINE_STEPS):
     return _tighten(run, est)
 
 
-def _tighten(run, est, steps=2):
+def _tighten(run, est, steps=TIGHTEN_STEPS):
     """A crop the person fills loosely (the scale point of a small or odd-posed person can be off) gives poor
     landmarks: BlazePose's error jumps from ~1.5 % to ~15 % of the height between 60 % and 50 % fill (measured on
     the fixture renders at 130–150 px). Re-run on a square around the person's segmentation until the fill is right."""
@@ -184,10 +176,10 @@ def _tighten(run, est, steps=2):
             break
         b = est.seg_box()
         w, h = run.size
-        m = 2.0 * est.roi[2] / bp.INPUT_SIZE  # two pixels of the segmentation map
+        m = TIGHTEN_EDGE_PX * est.roi[2] / bp.INPUT_SIZE  # two pixels of the segmentation map
         if b is None or b[0] <= m or b[1] <= m or b[2] >= w - m or b[3] >= h - m:
             break  # a person cut off by the frame: their crop rightly reaches beyond it
-        side = 1.3 * float(max(b[2] - b[0], b[3] - b[1]))
+        side = TIGHTEN_SCALE * float(max(b[2] - b[0], b[3] - b[1]))
         nxt = run(((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0, side))
         if not nxt.plausible():
             break
@@ -197,7 +189,7 @@ def _tighten(run, est, steps=2):
 
 def _grid(h, w, side):
     """Square windows of ``side`` covering an h×w image with half-window steps."""
-    step = side / 2.0
+    step = side / WINDOW_STEPS_PER_SIDE
     nx = max(1, int(np.ceil((w - side) / step)) + 1)
     ny = max(1, int(np.ceil((h - side) / step)) + 1)
     xs = np.linspace(side / 2.0, w - side / 2.0, nx) if nx > 1 else [w / 2.0]
@@ -212,7 +204,7 @@ def _windows(h, w, min_side=0.0):
     size and ``min_side`` / 1.5 lands in some window at such a fill."""
     yield [(w / 2.0, h / 2.0, float(max(h, w)))]
     short = float(min(h, w))
-    side = short if abs(h - w) >= 0.2 * short else short * LEVEL_RATIO
+    side = short if abs(h - w) >= SQUARE_TOL * short else short * LEVEL_RATIO
     while side >= min_side:
         yield _grid(h, w, side)
         side *= LEVEL_RATIO
@@ -221,13 +213,13 @@ def _windows(h, w, min_side=0.0):
 def _person_windows(h, w, ref_height, boxes):
     """Windows sized for another person like the ones found (1.2× and 0.85× their height), placed
     where the painted-over boxes leave room."""
-    for scale in (1.2, 0.85):
+    for scale in OTHER_PERSON_SCALES:
         side = min(scale * ref_height, float(max(h, w)))
         level = []
         for x, y, _ in _grid(h, w, side):
             win = (x - side / 2.0, y - side / 2.0, x + side / 2.0, y + side / 2.0)
             covered = sum(_overlap(win, b) for b in boxes) / (side * side)
-            if covered <= 0.4:
+            if covered <= MAX_COVERED:
                 level.append((x, y, side))
         yield level
 
@@ -276,7 +268,7 @@ def _find_people(model, work, progress=None, fine=None, f=1):
                 if progress:
                     progress(min(0.6, 0.1 + 0.1 * len(people)), "Finding the person")
 
-    min_side = max(1.5 * MIN_PERSON_PX / f, MIN_WINDOW_FRACTION * min(h, w))
+    min_side = max(WINDOW_PER_PERSON * MIN_PERSON_PX / f, MIN_WINDOW_FRACTION * min(h, w))
     for level in _windows(h, w, min_side):
         search(level, 0.0)
         if people:
@@ -285,7 +277,7 @@ def _find_people(model, work, progress=None, fine=None, f=1):
         ref = max(b[3] - b[1] for b in boxes)
         for level in _person_windows(h, w, ref, boxes):
             if len(level) <= FINE_LEVEL_WINDOWS:
-                search(level, 0.33 * ref)
+                search(level, MIN_OTHER_HEIGHT * ref)
     return people
 
 
@@ -330,7 +322,7 @@ def detect_person(photo, progress=None, model=None, threads=None):
             bx = bbox(largest_component(user_mask[::f, ::f])[0])
             if bx is not None:
                 cx, cy = (bx[0] + bx[2]) / 2.0, (bx[1] + bx[3]) / 2.0
-                side = 1.2 * max(bx[2] - bx[0], bx[3] - bx[1])
+                side = USER_MASK_SCALE * max(bx[2] - bx[0], bx[3] - bx[1])
                 run = _runner(model, work, rgb, f)
                 est = run((cx, cy, side))
                 if est.score >= POSE_THRESHOLD:
