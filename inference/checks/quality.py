@@ -35,37 +35,10 @@ import re
 
 import numpy as np
 
-VERDICTS = ("poor", "usable", "good")
-FAR_M = 0.30            # "far from every bone" (issue 16's gate counts these)
-STRETCH_RATIO = 3.0     # a rest edge this many times its photo-pose length is stretched …
-STRETCH_MIN_M = 0.03    # … when it is also at least this long
-LONG_EDGE_M = 0.15      # an edge this long in the rest pose tears the surface
-SPIKE_M = 0.05          # a vertex this far out of its one-ring …
-SPIKE_FACTOR = 4.0      # … and this many times farther than in the photo pose, is a spike
-SPIKE_ANY_M = 0.15      # this far out of its one-ring, a vertex is a spike whatever the photo pose shows
-RENDER_SIDE = 384       # long side of the silhouette raster
+from .tuning import (EDGE_PERCENTILE, FAR_M, LIMITS, LONG_EDGE_M, OWN_FAR_M, OWN_RATIO, OWN_SLACK_M, PARTS_NAMED,
+                     RENDER_SIDE, SPIKE_ANY_M, SPIKE_FACTOR, SPIKE_M, STRETCH_MIN_M, STRETCH_RATIO, VISIBLE_MIN)
 
-# name: (direction, good limit, usable limit). "max": value ≤ limit passes; "min": value ≥ limit passes.
-LIMITS = {
-    "far_pct": ("max", 0.5, 2.0),
-    "max_bone_distance_m": ("max", 0.45, 1.0),
-    "edge_p999_m": ("max", 0.08, 0.20),
-    "long_edges": ("max", 10, 150),
-    "max_edge_m": ("max", 0.15, 0.30),
-    "stretched_pct": ("max", 0.3, 2.0),
-    "spikes": ("max", 5, 100),
-    "spike_height_m": ("max", 0.10, 0.30),
-    "width_ratio": ("max", 1.35, 1.6),
-    "silhouette_iou": ("min", 0.85, 0.6),
-    "landmark_error_pct": ("max", 4.0, 8.0),
-    "worst_landmark_pct": ("max", 6.0, 12.0),
-    "fit_reproj_pct": ("max", 3.0, 6.0),
-    "seen_pct": ("min", 20.0, 10.0),
-}
-# The limits were set against the contact sheets of the real photos in ../shared/photos (see the report of
-# issue 14): "good" passes issue 16's gates (0.5 % far vertices, 8 cm edges, 1.35× width) and shows no flaw one
-# notices; "usable" has flaws one notices but that leave a character (webbing between the feet, a flap of
-# coat); "poor" has spikes, sheets blown apart, limbs torn off.
+VERDICTS = ("poor", "usable", "good")
 
 # BlazePose landmark index → joint names (bone heads) of the rigs we build: Anny/MPFB2, SMPL.
 _LANDMARK_JOINTS = {
@@ -210,7 +183,7 @@ def _pinhole(camera):
 # ------------------------------------------------------------------------------------------ wording
 
 
-def _parts_phrase(parts, counts=None, top=3):
+def _parts_phrase(parts, counts=None, top=PARTS_NAMED):
     """'the left forearm, torso and right hand' from part names (most affected first)."""
     if counts is not None:
         order = np.argsort(-np.asarray(counts), kind="stable")
@@ -271,7 +244,8 @@ def _vertex_parts(character, posed, heads, tails, bones, part_of_joint):
     a, d = p_heads[k], p_tails[k] - p_heads[k]
     t = np.clip(np.einsum("vc,vc->v", posed - a, d) / np.maximum(np.einsum("vc,vc->v", d, d), 1e-12), 0.0, 1.0)
     d_dom = np.linalg.norm(posed - a - t[:, None] * d, axis=1)
-    own = (d_dom <= 1.5 * d_near + 0.05) | (d_near > 0.15)  # far from every bone in the photo too: its weights
+    # far from every bone in the photo too: its weights
+    own = (d_dom <= OWN_RATIO * d_near + OWN_SLACK_M) | (d_near > OWN_FAR_M)
     return np.where(own, part_of_joint[dominant], part_of_joint[bones[near]])
 
 
@@ -316,7 +290,7 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     E = unique_edges(faces)
     rest_len = np.linalg.norm(rest[E[:, 0]] - rest[E[:, 1]], axis=1)
     epart = vpart[E[:, 0]]
-    p999 = float(np.percentile(rest_len, 99.9)) if len(rest_len) else 0.0
+    p999 = float(np.percentile(rest_len, EDGE_PERCENTILE)) if len(rest_len) else 0.0
     long_ = rest_len > LIMITS["edge_p999_m"][1]
     parts, counts = _group(epart[long_])
     record("edge_p999_m", round(p999, 4),
@@ -462,6 +436,6 @@ def _landmark_residuals(character, names, lm2d, visibility, mask):
     vis = np.ones(len(ids)) if visibility is None else np.clip(np.asarray(visibility, dtype=np.float64)[ids], 0, 1)
     pct = 100.0 * err / max(height, 1.0)
     mean_pct = float(np.sum(pct * vis) / max(vis.sum(), 1e-9))
-    per = sorted(((_LANDMARK_PART[i], float(e)) for i, e, v in zip(ids, pct, vis) if v >= 0.5),
+    per = sorted(((_LANDMARK_PART[i], float(e)) for i, e, v in zip(ids, pct, vis) if v >= VISIBLE_MIN),
                  key=lambda t: -t[1])
     return mean_pct, per or [(_LANDMARK_PART[ids[0]], float(pct[0]))]

@@ -1,0 +1,51 @@
+"""The self-check's tuned numbers, in one place: what counts as far, stretched, torn or a spike, the silhouette
+raster, how vertices are named for their parts, and the grade limits of every check.
+
+Plain module constants; ``quality`` imports them by name (``from .tuning import LIMITS, ...``), so
+``quality.LIMITS``, ``quality.FAR_M`` etc. still work. Each value's note says what it controls and where it was
+measured; "chosen by hand" says so where nothing more is known. Commit ids name where a value came in: 2a0e556
+(the self-check, with tools/contact_sheet.py) and 7447965 (limits tuned on the contact sheets).
+
+Not here (not tuned): the verdict names, the landmark → joint and joint → part tables, the half of the width
+limit's excess on each side of the skeleton, report rounding, division-by-zero guards (1e-6, 1e-9, 1e-12),
+pixel centres (0.5) and the chunk size of ``distance_to_segments`` (memory only, results identical).
+"""
+
+FAR_M = 0.30            # "far from every bone" (issue 16's gate counts these)
+STRETCH_RATIO = 3.0     # a rest edge this many times its photo-pose length is stretched …
+STRETCH_MIN_M = 0.03    # … when it is also at least this long
+LONG_EDGE_M = 0.15      # an edge this long in the rest pose tears the surface
+EDGE_PERCENTILE = 99.9  # the rest edges' percentile graded as ``edge_p999_m``; chosen by hand (dd9c1df)
+SPIKE_M = 0.05          # a vertex this far out of its one-ring …
+SPIKE_FACTOR = 4.0      # … and this many times farther than in the photo pose, is a spike
+SPIKE_ANY_M = 0.15      # this far out of its one-ring, a vertex is a spike whatever the photo pose shows (7447965)
+RENDER_SIDE = 384       # long side of the silhouette raster; chosen by hand
+# a vertex keeps its dominant bone's part unless in the photo pose it is farther from that bone than
+# OWN_RATIO × (the nearest bone's distance) + OWN_SLACK_M, and not farther than OWN_FAR_M from every bone (7447965)
+OWN_RATIO = 1.5
+OWN_SLACK_M = 0.05
+OWN_FAR_M = 0.15
+VISIBLE_MIN = 0.5       # landmarks with at least this visibility are named in the per-part fit residuals; by hand
+PARTS_NAMED = 3         # a warning names at most this many body parts; chosen by hand
+
+# name: (direction, good limit, usable limit). "max": value ≤ limit passes; "min": value ≥ limit passes.
+LIMITS = {
+    "far_pct": ("max", 0.5, 2.0),
+    "max_bone_distance_m": ("max", 0.45, 1.0),
+    "edge_p999_m": ("max", 0.08, 0.20),
+    "long_edges": ("max", 10, 150),
+    "max_edge_m": ("max", 0.15, 0.30),
+    "stretched_pct": ("max", 0.3, 2.0),
+    "spikes": ("max", 5, 100),
+    "spike_height_m": ("max", 0.10, 0.30),
+    "width_ratio": ("max", 1.35, 1.6),
+    "silhouette_iou": ("min", 0.85, 0.6),
+    "landmark_error_pct": ("max", 4.0, 8.0),
+    "worst_landmark_pct": ("max", 6.0, 12.0),
+    "fit_reproj_pct": ("max", 3.0, 6.0),
+    "seen_pct": ("min", 20.0, 10.0),
+}
+# The limits were set against the contact sheets of the real photos in ../shared/photos (see the report of
+# issue 14): "good" passes issue 16's gates (0.5 % far vertices, 8 cm edges, 1.35× width) and shows no flaw one
+# notices; "usable" has flaws one notices but that leave a character (webbing between the feet, a flap of
+# coat); "poor" has spikes, sheets blown apart, limbs torn off.
