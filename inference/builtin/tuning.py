@@ -35,7 +35,7 @@ MAX_NFEV = 60             # evaluations of the first solve; chosen by hand
 RETRY_MAX_NFEV = 40       # evaluations of the retry with the weaker 3D term; by hand (f336d6b)
 MIN_DEPTH_M = 0.3         # a solved root nearer the camera than this (or behind it) is put back …
 FALLBACK_DEPTH_M = 3.0    # … at this distance (m); chosen by hand
-SILHOUETTE_SIDE = 256.0   # long side (px) of the raster of the shape search and the fit's IoU (``silhouette_scale``)
+SILHOUETTE_SIDE = 256.0   # long side (px) of the shape search's raster and the fit's IoU (``silhouette_scale``); by hand
 VISIBLE_MIN = 0.5         # a landmark with at least this visibility counts as visible (``n_visible``, ``low``); by hand
 
 # ------------------------------------------------------------------------------------------ anny_eval.py
@@ -92,8 +92,8 @@ WAIST_ABOVE_FRAC = 0.1    # the garment's top ring this far (fraction of hip-to-
 MIN_GARMENT_ROWS = 4      # fewer valid rows make no garment
 GARMENT_DEPTH_RATIO = 0.6  # depth growth per unit of lateral growth beyond the legs
 DEPTH_MARGIN = 0.01       # metres of ease in front of and behind the legs
-ENVELOPE_M = 0.03         # metres of photo rows over which the legs' per-row extremes are taken (ripple 3.01 → 1.11 cm
-                          # in the garment test, 599fb21)
+ENVELOPE_M = 0.03         # metres of photo rows over which the legs' per-row extremes are taken
+                          # (the rings' depth ripple 3.01 → 1.11 cm in the garment test, 599fb21)
 SMOOTH_K = 3              # half-width (rows) of the running mean over the outline's ends
 PROFILE_SMOOTH_DIV = 20   # the legs' depth and width are smoothed over 1/this of the garment's rows …
 PROFILE_SMOOTH_MIN = 2    # … and at least this many
