@@ -35,7 +35,7 @@ MAX_NFEV = 60             # evaluations of the first solve; chosen by hand
 RETRY_MAX_NFEV = 40       # evaluations of the retry with the weaker 3D term; by hand (f336d6b)
 MIN_DEPTH_M = 0.3         # a solved root nearer the camera than this (or behind it) is put back …
 FALLBACK_DEPTH_M = 3.0    # … at this distance (m); chosen by hand
-SILHOUETTE_SIDE = 256.0   # long side (px) of the shape search's raster and the fit's IoU (``silhouette_scale``); by hand
+SILHOUETTE_SIDE = 256.0   # long side (px) of the shape search's raster and of the fit's IoU; chosen by hand
 VISIBLE_MIN = 0.5         # a landmark with at least this visibility counts as visible (``n_visible``, ``low``); by hand
 
 # ------------------------------------------------------------------------------------------ anny_eval.py
