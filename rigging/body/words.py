@@ -5,6 +5,8 @@ import re
 
 import numpy as np
 
+PARTS_NAMED = 3  # a warning names at most this many body parts (more reads as a list, not a place); chosen by hand
+
 # joint-name keyword → body part (first match wins; the bone starting at a joint carries its name)
 PART_WORDS = (
     (("toe", "foot", "ankle"), "foot"),
@@ -37,7 +39,7 @@ def body_part(joint_name):
     return n
 
 
-def parts_phrase(parts, counts=None, top=3):
+def parts_phrase(parts, counts=None, top=PARTS_NAMED):
     """'the left forearm, torso and right hand' from part names (most affected first)."""
     if counts is not None:
         order = np.argsort(-np.asarray(counts), kind="stable")
