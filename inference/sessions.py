@@ -42,3 +42,31 @@ def open_session(path, threads=None, what="The model"):
 def shared_session(path, threads=None, what="The model"):
     """:func:`open_session`, built once per (file, threads) and shared: the shipped models, used on every photo."""
     return open_session(path, threads, what)
+
+
+class CropModel:
+    """A shipped image model behind one shared session: a size×size×3 float crop in [0, 1] in, its outputs by name
+    out. Subclasses name the file (``MODEL_FILE`` under ``assets/blazepose``), the crop's ``INPUT_SIZE`` and how
+    the model is called in messages (``LABEL``)."""
+
+    MODEL_FILE = ""
+    INPUT_SIZE = 0
+    LABEL = "The model"
+
+    def __init__(self, model_path=None, threads=None):
+        from .. import asset_files
+
+        self.model_path = model_path or asset_files.verified_path("blazepose", self.MODEL_FILE)
+        self.threads = threads
+        self.session = shared_session(self.model_path, threads, self.LABEL)
+        self.input_name = self.session.get_inputs()[0].name
+        self.output_names = [o.name for o in self.session.get_outputs()]
+
+    def run_raw(self, crop):
+        """Raw outputs (name → array) for one crop."""
+        import numpy as np
+
+        x = np.ascontiguousarray(crop, dtype=np.float32)
+        if x.shape != (self.INPUT_SIZE, self.INPUT_SIZE, 3):
+            raise ValueError(f"{self.LABEL} needs a {self.INPUT_SIZE}×{self.INPUT_SIZE}×3 crop, got {x.shape}")
+        return dict(zip(self.output_names, self.session.run(self.output_names, {self.input_name: x[None]})))

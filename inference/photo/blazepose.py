@@ -16,8 +16,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ... import asset_files as assets
-from ..sessions import shared_session
+from ..sessions import CropModel
 
 INPUT_SIZE = 256
 MODEL_FILE = "pose_landmark_full.onnx"
@@ -56,23 +55,10 @@ class PoseOutput:
         self.world = np.asarray(raw["Identity_4"], dtype=np.float32).reshape(-1, 3)[:N_LANDMARKS].copy()
 
 
-class BlazePose:
-    """The landmark model; the onnxruntime session is built once per (file, threads) and shared."""
+class BlazePose(CropModel):
+    """The landmark model (256×256×3 crops); the onnxruntime session is built once per (file, threads) and shared."""
 
-    def __init__(self, model_path=None, threads=None):
-        self.model_path = model_path or assets.verified_path("blazepose", MODEL_FILE)
-        self.threads = threads
-        self.session = shared_session(self.model_path, threads, "The pose model")
-        self.input_name = self.session.get_inputs()[0].name
-        self.output_names = [o.name for o in self.session.get_outputs()]
-
-    def run_raw(self, crop):
-        """Raw outputs (name → array) for one H×W×3 = 256×256×3 float crop in [0, 1]."""
-        x = np.ascontiguousarray(crop, dtype=np.float32)
-        if x.shape != (INPUT_SIZE, INPUT_SIZE, 3):
-            raise ValueError(f"BlazePose needs a {INPUT_SIZE}×{INPUT_SIZE}×3 crop, got {x.shape}")
-        outs = self.session.run(self.output_names, {self.input_name: x[None]})
-        return dict(zip(self.output_names, outs))
+    MODEL_FILE, INPUT_SIZE, LABEL = MODEL_FILE, INPUT_SIZE, "The pose model"
 
     def __call__(self, crop):
         return PoseOutput(self.run_raw(crop))

@@ -14,9 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ... import asset_files as assets
 from ...geometry.image import sample_pixels
-from ..sessions import shared_session
+from ..sessions import CropModel
 from .tuning import EYES_MOUTH_FACTOR, FACE_REFINE_STEPS, FACE_ROI_SCALE, MIN_FACE_PX, MIN_PRESENCE, REFINE_SCALE
 
 INPUT_SIZE = 192
@@ -58,21 +57,10 @@ def crop(photo, M):
     return out.reshape(INPUT_SIZE, INPUT_SIZE, 3)
 
 
-class FaceLandmarker:
-    """The face mesh model; its onnxruntime session is built once per (file, threads) and shared."""
+class FaceLandmarker(CropModel):
+    """The face mesh model (192×192×3 crops); its onnxruntime session is built once per (file, threads) and shared."""
 
-    def __init__(self, model_path=None, threads=None):
-        self.model_path = model_path or assets.verified_path("blazepose", MODEL_FILE)
-        self.session = shared_session(self.model_path, threads, "The face mesh model")
-        self.input_name = self.session.get_inputs()[0].name
-        self.output_names = [o.name for o in self.session.get_outputs()]
-
-    def run_raw(self, crop_rgb):
-        """Raw outputs (name → array) for one 192×192×3 float crop in [0, 1]."""
-        x = np.ascontiguousarray(crop_rgb, dtype=np.float32)
-        if x.shape != (INPUT_SIZE, INPUT_SIZE, 3):
-            raise ValueError(f"The face mesh needs a {INPUT_SIZE}×{INPUT_SIZE}×3 crop, got {x.shape}")
-        return dict(zip(self.output_names, self.session.run(self.output_names, {self.input_name: x[None]})))
+    MODEL_FILE, INPUT_SIZE, LABEL = MODEL_FILE, INPUT_SIZE, "The face mesh model"
 
     def points(self, crop_rgb):
         """(468, 3) crop-pixel points and the presence probability of one crop."""

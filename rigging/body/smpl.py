@@ -83,30 +83,31 @@ def _latin1_encode(text, encoding="latin1"):
 # (``ready_arguments`` wraps it in ``ch.array``), then ``pickle.dump(..., -1)`` under Python 2: protocol 2.
 # SMPLify and smplx read these files with plain ``pickle.load`` (chumpy installed; smplx with
 # ``encoding='latin1'``). Protocol 2 writes new-style objects as NEWOBJ of their class plus their state, so:
-OFFICIAL_GLOBALS = {
-    ("chumpy.ch", "Ch"): "shapedirs, a chumpy array; its state is its __dict__ (value in 'x')",
-    ("__builtin__", "set"): "a chumpy array's __dict__ holds its _dirty_vars set",
-    ("scipy.sparse.csc", "csc_matrix"): "J_regressor and J_regressor_prior",
-    ("numpy.core.multiarray", "_reconstruct"): "every numpy array (ndarray.__reduce__)",
-    ("numpy", "ndarray"): "every numpy array",
-    ("numpy", "dtype"): "every numpy array's dtype",
+# (module, name) → (True where the official file itself holds it, what it is)
+ALLOWED_GLOBALS = {
+    ("chumpy.ch", "Ch"): (True, "shapedirs, a chumpy array; its state is its __dict__ (value in 'x')"),
+    ("__builtin__", "set"): (True, "a chumpy array's __dict__ holds its _dirty_vars set"),
+    ("scipy.sparse.csc", "csc_matrix"): (True, "J_regressor and J_regressor_prior"),
+    ("numpy.core.multiarray", "_reconstruct"): (True, "every numpy array (ndarray.__reduce__)"),
+    ("numpy", "ndarray"): (True, "every numpy array"),
+    ("numpy", "dtype"): (True, "every numpy array's dtype"),
+    # The same objects written another way, still data only: numpy scalars, protocol 0/1 (Python 2's default
+    # protocol; new-style objects then go through copy_reg._reconstructor(cls, object, None)), and the Python 3
+    # spellings of every name above for a file re-saved by Python 3 (numpy 2 moved numpy.core to numpy._core,
+    # scipy 1.8 moved csc to scipy.sparse._csc; Python 3 protocol-2 pickles write bytes via _codecs.encode).
+    ("numpy.core.multiarray", "scalar"): (False, "a numpy scalar"),
+    ("numpy._core.multiarray", "scalar"): (False, "a numpy scalar (numpy 2)"),
+    ("numpy._core.multiarray", "_reconstruct"): (False, "numpy arrays (numpy 2)"),
+    ("copy_reg", "_reconstructor"): (False, "protocol 0/1 objects (Python 2)"),
+    ("copyreg", "_reconstructor"): (False, "protocol 0/1 objects (Python 3)"),
+    ("__builtin__", "object"): (False, "the base named by _reconstructor (Python 2)"),
+    ("builtins", "object"): (False, "the base named by _reconstructor (Python 3)"),
+    ("builtins", "set"): (False, "chumpy's _dirty_vars (Python 3)"),
+    ("scipy.sparse._csc", "csc_matrix"): (False, "J_regressor (scipy >= 1.8)"),
+    ("_codecs", "encode"): (False, "bytes in Python 3 protocol-2 pickles (latin-1 only)"),
 }
-# The same objects written another way, still data only: numpy scalars, protocol 0/1 (Python 2's default
-# protocol; new-style objects then go through copy_reg._reconstructor(cls, object, None)), and the Python 3
-# spellings of every name above for a file re-saved by Python 3 (numpy 2 moved numpy.core to numpy._core,
-# scipy 1.8 moved csc to scipy.sparse._csc; Python 3 protocol-2 pickles write bytes via _codecs.encode).
-VARIANT_GLOBALS = {
-    ("numpy.core.multiarray", "scalar"): "a numpy scalar",
-    ("numpy._core.multiarray", "scalar"): "a numpy scalar (numpy 2)",
-    ("numpy._core.multiarray", "_reconstruct"): "numpy arrays (numpy 2)",
-    ("copy_reg", "_reconstructor"): "protocol 0/1 objects (Python 2)",
-    ("copyreg", "_reconstructor"): "protocol 0/1 objects (Python 3)",
-    ("__builtin__", "object"): "the base named by _reconstructor (Python 2)",
-    ("builtins", "object"): "the base named by _reconstructor (Python 3)",
-    ("builtins", "set"): "chumpy's _dirty_vars (Python 3)",
-    ("scipy.sparse._csc", "csc_matrix"): "J_regressor (scipy >= 1.8)",
-    ("_codecs", "encode"): "bytes in Python 3 protocol-2 pickles (latin-1 only)",
-}
+OFFICIAL_GLOBALS = {key: why for key, (official, why) in ALLOWED_GLOBALS.items() if official}
+VARIANT_GLOBALS = {key: why for key, (official, why) in ALLOWED_GLOBALS.items() if not official}
 
 
 def _allowed_globals():
@@ -119,7 +120,7 @@ def _allowed_globals():
     resolve = {"Ch": _ChumpyArray, "csc_matrix": _SparseMatrix, "_reconstructor": _reconstructor,
                "object": object, "set": set, "encode": _latin1_encode, "ndarray": np.ndarray, "dtype": np.dtype,
                "_reconstruct": multiarray._reconstruct, "scalar": multiarray.scalar}
-    return {key: resolve[key[1]] for key in (*OFFICIAL_GLOBALS, *VARIANT_GLOBALS)}
+    return {key: resolve[key[1]] for key in ALLOWED_GLOBALS}
 
 
 def _plain(value, depth=0):
