@@ -91,7 +91,8 @@ def test_wheels_never_include_numpy_and_cover_the_runtime_on_every_platform_and_
             wheels, runtime = _pins(["wheels.txt"], python, platform), _pins(["runtime.txt"], python, platform)
             assert "numpy" not in wheels
             assert runtime.items() <= wheels.items()
-            assert {"onnxruntime", "scipy", "scikit-image", "pillow", "xatlas", "trimesh"} <= wheels.keys()
+            assert {"onnxruntime", "scipy", "scikit-image", "pillow", "xatlas"} <= wheels.keys()
+            assert "trimesh" not in wheels  # no shipped module imports it: it is the tests' oracle only
 
 
 def test_onnxruntime_per_python():
