@@ -117,7 +117,7 @@ _BIG_SCRIPT = textwrap.dedent(
     import resource, sys, time
     sys.path.insert(0, {tests!r})
     import conftest  # installs the character_from_photo package alias
-    from character_from_photo.inference import person
+    from character_from_photo.inference.photo import person
     t = time.perf_counter()
     res = person.detect_person({path!r})
     dt = time.perf_counter() - t
