@@ -63,7 +63,7 @@ def test_every_platform_zip_is_valid_and_covers_both_pythons(zips, platform):
     pins = package.read_pins(package.WHEELS_TXT)
     for python in ("3.11", "3.13"):
         want = package.pins_for(pins, platform, python)
-        assert len(want) >= 10
+        assert len(want) >= 9  # runtime.txt's six packages and the three small ones they import (wheels.txt)
         for name, version in want:
             fits = [w for w in wheels if Path(w).name.startswith(f"{package.normalise(name)}-{version}-")
                     and package.python_fits(w, python)]
