@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import ModelError
-from . import registry as registry
+from . import registry
 from .pifu import CropBox, mask_extent
 
 HMR_SIZE = 224
