@@ -147,9 +147,10 @@ def run(argv):
                 return 0 if c["done"] == m["photos"] else 1
         elif args.command == "openjd":
             from .openjd import write_template
-            path = write_template(m, args.blender, args.python)
-            print(f"farm: wrote {path} ({len(m['chunks'])} task(s)); run it locally with\n"
-                  f"  openjd run {path}\nor submit it to your farm (set its parameters for your workers)", flush=True)
+            path, params = write_template(m, args.blender, args.python)
+            print(f"farm: wrote {path} ({len(m['chunks'])} task(s)) and its parameters; run it here with\n"
+                  f"  openjd run {path} --job-param file://{params}\n"
+                  "or submit it to your farm with the parameters set for your workers", flush=True)
         return 0
     if args.command == "task":
         from .task import run_task

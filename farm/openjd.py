@@ -18,25 +18,35 @@ def _q(value):
     return json.dumps(value, ensure_ascii=False)
 
 
+def parameters(m, blender, python=None):
+    """The job parameter values for this plan on this machine (a shared file system: the workers too)."""
+    return {"Input": m["input"], "Output": m["output"], "Blender": blender, "FarmTool": FARM_ENTRY,
+            "Python": python or sys.executable}
+
+
 def template_text(m, blender, python=None, name="Character from Photo"):
-    out, n = m["output"], len(m["chunks"])
+    """The template. OpenJD allows PATH defaults only inside the template's folder, so the paths have none:
+    they come with the job (``openjd run --job-param file://openjd-params.json``, or a farm's submitter)."""
+    n = len(m["chunks"])
+    values = parameters(m, blender, python)
     params = [
-        ("Input", "PATH", m["input"], "The folder of photos the plan was made from (as the workers see it).",
+        ("Input", "PATH", None, "The folder of photos the plan was made from (as the workers see it).",
          {"objectType": "DIRECTORY", "dataFlow": "IN"}),
-        ("Output", "PATH", out, "The plan's output folder: results, .farm/manifest.json, logs.",
+        ("Output", "PATH", None, "The plan's output folder: results, .farm/manifest.json, logs.",
          {"objectType": "DIRECTORY", "dataFlow": "INOUT"}),
-        ("Blender", "STRING", blender, "The workers' Blender executable (run as blender -b --factory-startup "
-         "--python-exit-code 1 --python batch.py --), or a command that takes the batch's arguments, such as "
-         "the development launcher tools/charphoto.", {}),
-        ("FarmTool", "PATH", FARM_ENTRY, "The farm/ folder of Character from Photo (beside batch.py).",
+        ("Blender", "STRING", values["Blender"], "The workers' Blender executable (run as blender -b "
+         "--factory-startup --python-exit-code 1 --python batch.py --), or a command that takes the batch's "
+         "arguments, such as the development launcher tools/charphoto.", {}),
+        ("FarmTool", "PATH", None, "The farm/ folder of Character from Photo (beside batch.py).",
          {"objectType": "DIRECTORY", "dataFlow": "IN"}),
-        ("Python", "STRING", python or sys.executable, "Any Python 3.9+ on the workers, to run the farm tool.", {}),
+        ("Python", "STRING", values["Python"], "Any Python 3.9+ on the workers, to run the farm tool.", {}),
     ]
     lines = ["specificationVersion: 'jobtemplate-2023-09'", f"name: {_q(name)}",
              f"description: {_q(str(m['photos']) + f' photo(s) in {n} chunk(s); written by farm openjd')}",
              "parameterDefinitions:"]
     for pname, ptype, default, desc, extra in params:
-        lines += [f"- name: {pname}", f"  type: {ptype}", f"  default: {_q(default)}", f"  description: {_q(desc)}"]
+        lines += [f"- name: {pname}", f"  type: {ptype}", f"  description: {_q(desc)}"]
+        lines += [f"  default: {_q(default)}"] if default is not None else []
         lines += [f"  {k}: {v}" for k, v in extra.items()]
     args = ["{{Param.FarmTool}}", "task", "--output", "{{Param.Output}}", "--input", "{{Param.Input}}",
             "--chunk", "{{Task.Param.Chunk}}", "--blender", "{{Param.Blender}}"]
@@ -49,6 +59,9 @@ def template_text(m, blender, python=None, name="Character from Photo"):
 
 
 def write_template(m, blender, python=None):
-    path = os.path.join(mf.farm_dir(m["output"]), "openjd-job.yaml")
+    """Write ``.farm/openjd-job.yaml`` and ``.farm/openjd-params.json``; returns their paths."""
+    fd = mf.farm_dir(m["output"])
+    path, params = os.path.join(fd, "openjd-job.yaml"), os.path.join(fd, "openjd-params.json")
     mf.write_atomic(path, template_text(m, blender, python))
-    return path
+    mf.write_atomic(params, json.dumps(parameters(m, blender, python), indent=1, ensure_ascii=False) + "\n")
+    return path, params
