@@ -1,9 +1,10 @@
 # The commands a developer runs; see README.md.
 # Environments: .venv = Blender 4.5 LTS (Python 3.11, numpy 1.26, plus the reference packages the tests
-# compare against), .venv52 = Blender 5.2 LTS and .venv53 = Blender 5.3 (Python 3.13, numpy 2).
-.PHONY: env env-main env52 env53 test demo package package-all clean
+# compare against), .venv52 = Blender 5.2 LTS and .venv53 = Blender 5.3 (Python 3.13, numpy 2), .venvfarm = the
+# openjd CLI for the farm tier.
+.PHONY: env env-main env52 env53 env-farm test demo package package-all clean
 
-env: env-main env52 env53
+env: env-main env52 env53 env-farm
 
 env-main:
 	tools/devenv.sh 3.11 .venv requirements/dev-bpy45.txt requirements/oracle.txt
@@ -14,10 +15,14 @@ env52:
 env53:
 	tools/devenv.sh 3.13 .venv53 requirements/dev-bpy53.txt
 
+# the farm tier's engine tools (openjd CLI); the Slurm daemons come from Debian (tools/install_slurm.sh)
+env-farm:
+	tools/devenv.sh 3.11 .venvfarm requirements/farm.txt
+
 # the three environments are built side by side; their time counts in the suite's wall time
 # (tools/run_tests.sh prints both)
 test:
-	@t0=$$(date +%s); $(MAKE) --no-print-directory -j3 env && tools/install_readers.sh && CHARPHOTO_T0=$$t0 tools/run_tests.sh
+	@t0=$$(date +%s); $(MAKE) --no-print-directory -j3 env && tools/install_readers.sh && tools/install_slurm.sh && CHARPHOTO_T0=$$t0 tools/run_tests.sh
 
 demo: env-main
 	tools/demo.sh

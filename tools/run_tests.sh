@@ -3,6 +3,8 @@
 #   pure-py3.11   tests/pure on .venv   (Python 3.11, numpy 1.26, with the reference packages: oracle tests too)
 #   pure-py3.13   tests/pure on .venv53 (Python 3.13, numpy 2; no reference packages there: the oracle-marked
 #                 tests are left out and every other test must run, a skip fails)
+#   farm          tests/farm on .venv: farm batches on a real one-node Slurm (started and stopped by the tests;
+#                 Debian's packages, tools/install_slurm.sh) and the openjd CLI (.venvfarm)
 #   blender-4.5   tests/blender on .venv   (bpy 4.5 LTS)
 #   blender-5.2   tests/blender on .venv52 (bpy 5.2 LTS)
 #   blender-5.3   tests/blender on .venv53 (bpy 5.3)
@@ -17,7 +19,7 @@ mkdir -p build/test-results
 rm -f build/test-results/*.xml
 start=$(date +%s)
 status=0
-tiers=${TIERS:-pure-py3.11 pure-py3.13 blender-4.5 blender-5.2 blender-5.3}
+tiers=${TIERS:-pure-py3.11 pure-py3.13 farm blender-4.5 blender-5.2 blender-5.3}
 
 counts() {  # junit xml -> "P passed, F failed, S skipped"
   .venv/bin/python - "$1" <<'PY'
@@ -75,6 +77,7 @@ for tier in $tiers; do
   case $tier in
     pure-py3.11) run_tier "$tier" .venv tests/pure ;;
     pure-py3.13) run_tier "$tier" .venv53 tests/pure CHARPHOTO_WITHOUT_ORACLES=1 ;;
+    farm) run_tier "$tier" .venv tests/farm ;;
     blender-4.5) run_tier "$tier" .venv tests/blender ;;
     blender-5.2) run_tier "$tier" .venv52 tests/blender ;;
     blender-5.3) run_tier "$tier" .venv53 tests/blender ;;
