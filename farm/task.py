@@ -5,8 +5,8 @@
   their ``*_mask.png``), so it runs unchanged: one Blender start for the whole chunk.
 - A failed photo never stops the chunk: the batch goes on by itself, and if Blender itself dies the task
   restarts it on the photos not yet reported (the one it was building counts as failed).
-- Killed (SIGTERM from ``scancel`` or a farm's cancel), it stops the batch and removes the hidden partial
-  folder of the photo in progress; killed harder (SIGKILL), the next run of the chunk removes it.
+- Killed (SIGTERM from ``scancel`` or a farm's cancel, or SIGINT), it stops the batch and removes the hidden
+  partial folder of the photo in progress; killed harder (SIGKILL), the next run of the chunk removes it.
 - The batch's output goes to ``.farm/logs/chunk-NNNN.log`` (appended, one header per attempt); the state
   (photos done and failed with their messages, attempts, a heartbeat) to ``.farm/tasks/chunk-NNNN.json``.
 Exit code: 0 when every photo of the chunk has its result, 1 when some failed, 2 for bad input,
@@ -27,6 +27,8 @@ from .blender import batch_command
 from .errors import FarmError
 
 HEARTBEAT_S = 15.0
+KILL_AFTER_S = 10.0  # a batch still running this long after SIGTERM gets SIGKILL (Slurm's KillWait is 30 s)
+POSIX = os.name == "posix"
 try:  # POSIX; a Windows worker runs without the per-chunk lock
     import fcntl
 except ImportError:  # pragma: no cover
@@ -162,8 +164,10 @@ class _Chunk:
         self._log(log, f"$ {' '.join(cmd)}\n")
         reported, last = set(), ""
         try:
+            # its own process group, so a stop reaches Blender under any launcher script (signal the group)
             self.child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                          text=True, encoding="utf-8", errors="replace", bufsize=1)
+                                          text=True, encoding="utf-8", errors="replace", bufsize=1,
+                                          start_new_session=POSIX)
         except OSError as err:
             raise FarmError(f"--blender {cmd[0]}: cannot start it ({err.strerror or err})") from None
         try:
@@ -182,7 +186,7 @@ class _Chunk:
             rc = self.child.wait()
         finally:
             if self.child.poll() is None:
-                self.child.kill()
+                self._signal(signal.SIGKILL if POSIX else signal.SIGTERM)
                 self.child.wait()
             shutil.rmtree(staging, ignore_errors=True)
             try:
@@ -191,10 +195,27 @@ class _Chunk:
                 pass
         return rc, reported, last
 
+    def _signal(self, sig):
+        """``sig`` to the batch's whole process group (the launcher and Blender)."""
+        if self.child is None or self.child.poll() is not None:
+            return
+        try:
+            if POSIX:
+                os.killpg(self.child.pid, sig)
+            else:  # pragma: no cover
+                self.child.terminate()
+        except OSError:
+            pass
+
     def _on_term(self, signum, frame):
+        """SIGTERM (scancel, a farm's cancel) or SIGINT: stop the batch, harder if it lingers; the partial
+        folder of the photo in progress is removed once it has exited."""
         self.stopping = True
-        if self.child is not None and self.child.poll() is None:
-            self.child.terminate()
+        self._signal(signal.SIGTERM)
+        if POSIX:
+            t = threading.Timer(KILL_AFTER_S, self._signal, (signal.SIGKILL,))
+            t.daemon = True
+            t.start()
 
     def run(self):
         os.makedirs(logs_dir(self.out), exist_ok=True)
@@ -236,14 +257,14 @@ class _Chunk:
                 state.save()
 
         threading.Thread(target=heartbeat, daemon=True).start()
-        old_term = signal.signal(signal.SIGTERM, self._on_term)
+        old_handlers = [(sig, signal.signal(sig, self._on_term)) for sig in (signal.SIGTERM, signal.SIGINT)]
         result = "done"
         try:
             with open(log_path(self.out, self.index), "a", encoding="utf-8") as log:
                 self._log(log, f"=== chunk {self.index}, attempt {attempt}, {record['host']} pid {record['pid']}, "
                                f"{time.strftime('%Y-%m-%d %H:%M:%S')}: {len(todo)} to build, "
                                f"{len(self.names) - len(todo)} already complete\n")
-                left = list(todo)
+                left, silent = list(todo), 0
                 while left and not self.stopping:
                     record["blender_starts"] += 1
                     rc, reported, last = self._run_batch(left, log, state, attempt)
@@ -251,9 +272,11 @@ class _Chunk:
                     if not left or self.stopping:
                         break
                     # the batch ended before reporting these: it died building the first one (it builds in
-                    # this order), or it never got to a photo at all
+                    # this order). Twice in a row without a photo reported (or bad arguments): it cannot start
+                    # here, and the rest fail with its last line instead of one restart each.
                     why = f"the batch stopped (exit code {rc}) while building it"
-                    if not reported or rc == 2:
+                    silent = 0 if reported else silent + 1
+                    if silent >= 2 or rc == 2:
                         for n in left:
                             state.data["photos"][n] = {"status": "failed", "seconds": None, "attempt": attempt,
                                                        "message": f"the batch stopped (exit code {rc}): {last}"}
@@ -269,7 +292,8 @@ class _Chunk:
                     self._log(log, "=== killed: stopped the batch\n")
         finally:
             beat.set()
-            signal.signal(signal.SIGTERM, old_term)
+            for sig, handler in old_handlers:
+                signal.signal(sig, handler)
             remove_partials(self.out, self.names)
             missing = [n for n in self.names if not mf.result_complete(self.out, n, formats)]
             if result != "killed" and missing:
