@@ -8,6 +8,8 @@ chunk ``i`` is photos ``[i*N, (i+1)*N)``.
 
 import json
 import os
+import socket
+import threading
 import unicodedata
 
 from .errors import FarmError
@@ -113,7 +115,7 @@ def _dumps(manifest):
 def write_atomic(path, text):
     """Write ``text`` to ``path`` through a temporary file in the same folder: a reader (another node on the
     shared file system) sees the old or the new file, never half of one."""
-    tmp = f"{path}.tmp-{os.getpid()}"
+    tmp = f"{path}.tmp-{socket.gethostname()}-{os.getpid()}-{threading.get_ident()}"
     with open(tmp, "w", encoding="utf-8") as f:
         f.write(text)
     os.replace(tmp, path)
@@ -134,8 +136,8 @@ def save(manifest, replan=False):
         for key in ("input", "batch_args", "chunk_size"):
             if old.get(key) != manifest[key]:
                 raise FarmError(f"{out} was planned with other {_LABELS[key]} ({old.get(key)!r}, now "
-                                f"{manifest[key]!r}): choose another --output, or pass --replan (complete results "
-                                "are kept either way)")
+                                f"{manifest[key]!r}): leave out --input to use the plan as it is, choose another --output, "
+                                "or pass --replan (complete results are kept either way)")
     try:
         os.makedirs(farm_dir(out), exist_ok=True)
         write_atomic(path, _dumps(manifest))

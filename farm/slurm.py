@@ -57,6 +57,8 @@ def _farm_command(opts, *args):
 def write_scripts(m, opts, indices):
     """Write the array and collect scripts; returns their paths."""
     out, fd = m["output"], mf.farm_dir(m["output"])
+    if any(c.isspace() for c in out):  # #SBATCH --output=... cannot carry it
+        raise FarmError(f"--output {out!r}: Slurm's #SBATCH lines cannot hold a path with spaces; choose another")
     logs = os.path.join(fd, "logs")
     os.makedirs(logs, exist_ok=True)
     array = _header(opts.job_name, opts, os.path.join(logs, "slurm-%A_%a.out"))

@@ -130,6 +130,11 @@ class _State:
         self.data["photos"] = {n: v for n, v in self.data["photos"].items() if n in names}
         self.lock = threading.Lock()
 
+    def photo(self, name, **info):
+        with self.lock:  # the heartbeat thread may be serialising the dict right now
+            self.data["photos"][name] = info
+        self.save()
+
     def save(self, **fields):
         with self.lock:
             self.data.update(fields, heartbeat=time.time())
@@ -180,9 +185,8 @@ class _Chunk:
                 if parsed:
                     status, name, seconds, message = parsed
                     reported.add(name)
-                    state.data["photos"][name] = {"status": status, "seconds": seconds, "attempt": attempt,
-                                                  "message": "" if status == "ok" else message}
-                    state.save()
+                    state.photo(name, status=status, seconds=seconds, attempt=attempt,
+                                message="" if status == "ok" else message)
             rc = self.child.wait()
         finally:
             if self.child.poll() is None:
@@ -278,15 +282,13 @@ class _Chunk:
                     silent = 0 if reported else silent + 1
                     if silent >= 2 or rc == 2:
                         for n in left:
-                            state.data["photos"][n] = {"status": "failed", "seconds": None, "attempt": attempt,
-                                                       "message": f"the batch stopped (exit code {rc}): {last}"}
+                            state.photo(n, status="failed", seconds=None, attempt=attempt,
+                                        message=f"the batch stopped (exit code {rc}): {last}")
                         left = []
                     else:
-                        state.data["photos"][left[0]] = {"status": "failed", "seconds": None, "attempt": attempt,
-                                                         "message": why}
+                        state.photo(left[0], status="failed", seconds=None, attempt=attempt, message=why)
                         left = left[1:]
                     self._log(log, f"=== {why}; {len(left)} photo(s) left, restarting\n" if left else "")
-                    state.save()
                 if self.stopping:
                     result = "killed"
                     self._log(log, "=== killed: stopped the batch\n")

@@ -172,3 +172,13 @@ def test_openjd_template_names_every_chunk(tmp_path):
     assert '- "{{Task.Param.Chunk}}"' in text and '- "{{Param.Blender}}"' in text
     params = json.loads((out / ".farm" / "openjd-params.json").read_text())
     assert params["Blender"] == "/opt/blender/blender" and params["Output"] == str(out)
+
+
+def test_a_blender_that_cannot_start_is_one_line(tmp_path):
+    src = _photos(tmp_path / "in", ["a.png"])
+    out = tmp_path / "out"
+    assert _farm("plan", "--input", src, "--output", out, *OPTS).returncode == 0
+    proc = _farm("task", "--output", out, "--chunk", "0", "--blender", tmp_path / "no" / "blender")
+    assert proc.returncode == 2 and "cannot start it" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    state = json.loads((out / ".farm" / "tasks" / "chunk-0000.json").read_text())
+    assert state["state"] == "failed" and not list(out.glob(".a.partial-*"))
