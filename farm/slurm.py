@@ -84,6 +84,19 @@ def write_scripts(m, opts, indices):
     return paths
 
 
+def _check_array_size(top):
+    """Array indices must stay below the cluster's MaxArraySize (1001 by default): say so before sbatch
+    refuses with a vaguer message."""
+    try:
+        proc = subprocess.run(["scontrol", "show", "config"], capture_output=True, text=True, timeout=60)
+        limit = int(re.search(r"^MaxArraySize\s*=\s*(\d+)", proc.stdout, re.M).group(1))
+    except (OSError, subprocess.TimeoutExpired, AttributeError, ValueError):
+        return
+    if top >= limit:
+        raise FarmError(f"chunk {top} is past this cluster's MaxArraySize ({limit}, indices 0 to {limit - 1}): "
+                        "plan with a larger --chunk (and --replan)")
+
+
 def _sbatch(args):
     try:
         proc = subprocess.run(["sbatch", "--parsable", *args], capture_output=True, text=True, timeout=120)
@@ -108,6 +121,7 @@ def submit(m, opts):
     if opts.no_submit:
         print(f"farm: wrote {array_script} ({len(indices)} task(s)) and {collect_script}", flush=True)
         return None, None
+    _check_array_size(max(indices))
     array_id = _sbatch([array_script])
     print(f"farm: submitted job array {array_id} ({len(indices)} task(s): {array_spec(indices)})", flush=True)
     dep = f"--dependency=afterany:{array_id}"

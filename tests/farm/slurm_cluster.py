@@ -67,6 +67,7 @@ MpiDefault=none
 SchedulerType=sched/builtin
 KillWait=15
 MinJobAge=600
+MaxArraySize=6
 SlurmdTimeout=60
 NodeName={host} NodeAddr=127.0.0.1 CPUs={cpus} RealMemory={mem} State=UNKNOWN
 PartitionName=test Nodes={host} Default=YES MaxTime=INFINITE State=UP

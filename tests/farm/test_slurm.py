@@ -132,3 +132,13 @@ def test_failed_photo_killed_task_and_resubmission(slurm, first_batch, make_phot
     assert "attempt 2" in log3 and "1 to build, 1 already complete" in log3
     assert "FAILED q1_broken.png" in log3 and "ok q2.png" in log3
     assert "attempt 2" not in (out / ".farm" / "logs" / "chunk-0000.log").read_text()  # never re-run
+
+
+def test_an_array_past_the_clusters_limit_is_refused_before_sbatch(slurm, tmp_path):
+    src = tmp_path / "in"
+    src.mkdir()
+    for i in range(7):  # 7 chunks of 1: index 6, and the test cluster's MaxArraySize is 6
+        (src / f"p{i}.png").write_bytes(b"never built")
+    proc = farm("slurm", "--input", src, "--output", tmp_path / "out", "--chunk", "1", env=slurm.env)
+    assert proc.returncode == 2 and "past this cluster's MaxArraySize (6" in proc.stderr, proc.stdout + proc.stderr
+    assert not slurm.run("squeue", "-h").stdout.strip()
