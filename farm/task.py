@@ -164,18 +164,18 @@ class _Chunk:
     def _run_batch(self, todo, log, state, attempt):
         """One batch process over ``todo``; returns (exit code, names it reported, its last line)."""
         staging = os.path.join(mf.farm_dir(self.out), "inputs", mf.chunk_name(self.index))
-        stage_inputs(self.input_dir, todo, staging)
         cmd = self.command + ["--input", staging, "--output", self.out] + self.batch_args
         self._log(log, f"$ {' '.join(cmd)}\n")
         reported, last = set(), ""
         try:
-            # its own process group, so a stop reaches Blender under any launcher script (signal the group)
-            self.child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                          text=True, encoding="utf-8", errors="replace", bufsize=1,
-                                          start_new_session=POSIX)
-        except OSError as err:
-            raise FarmError(f"--blender {cmd[0]}: cannot start it ({err.strerror or err})") from None
-        try:
+            stage_inputs(self.input_dir, todo, staging)
+            try:
+                # its own process group, so a stop reaches Blender under any launcher script (signal the group)
+                self.child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                              stdin=subprocess.DEVNULL, text=True, encoding="utf-8",
+                                              errors="replace", bufsize=1, start_new_session=POSIX)
+            except OSError as err:
+                raise FarmError(f"--blender {cmd[0]}: cannot start it ({err.strerror or err})") from None
             for line in self.child.stdout:
                 self._log(log, line)
                 line = line.rstrip("\n")
@@ -189,7 +189,7 @@ class _Chunk:
                                 message="" if status == "ok" else message)
             rc = self.child.wait()
         finally:
-            if self.child.poll() is None:
+            if self.child is not None and self.child.poll() is None:
                 self._signal(signal.SIGKILL if POSIX else signal.SIGTERM)
                 self.child.wait()
             shutil.rmtree(staging, ignore_errors=True)

@@ -76,6 +76,9 @@ def test_sigterm_stops_the_task_and_leaves_nothing_partial(make_photos, tmp_path
     assert farm("plan", "--input", src, "--output", out, "--chunk", "1", *BATCH_OPTS).returncode == 0
     task = _start_task(out)
     _wait_for(".a.partial-*", out, task)
+    running = farm("status", "--output", out).stdout
+    assert "1 photo(s) in 1 chunk(s) of 1: 0 done, 1 running, 0 failed, 0 left" in running, running
+    assert "tasks: running: 0" in running and "1 hidden partial folder(s)" in running
     t0 = time.time()
     task.send_signal(signal.SIGTERM)  # the task only: it must stop Blender below its launcher itself
     stdout, _ = task.communicate(timeout=60)

@@ -182,3 +182,4 @@ def test_a_blender_that_cannot_start_is_one_line(tmp_path):
     assert proc.returncode == 2 and "cannot start it" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     state = json.loads((out / ".farm" / "tasks" / "chunk-0000.json").read_text())
     assert state["state"] == "failed" and not list(out.glob(".a.partial-*"))
+    assert sorted(p.name for p in (out / ".farm").iterdir()) == ["logs", "manifest.json", "tasks"]  # no inputs/
