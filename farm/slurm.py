@@ -98,8 +98,10 @@ def _check_array_size(top):
 
 
 def _sbatch(args):
+    wait = "--wait" in args  # then sbatch returns when the job has ended: no time limit of ours
     try:
-        proc = subprocess.run(["sbatch", "--parsable", *args], capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(["sbatch", "--parsable", *args], capture_output=True, text=True,
+                              timeout=None if wait else 120)
     except FileNotFoundError:
         raise FarmError("sbatch not found: run this on a Slurm submit host (or use --no-submit)") from None
     except subprocess.TimeoutExpired:

@@ -139,6 +139,7 @@ def test_an_array_past_the_clusters_limit_is_refused_before_sbatch(slurm, tmp_pa
     src.mkdir()
     for i in range(7):  # 7 chunks of 1: index 6, and the test cluster's MaxArraySize is 6
         (src / f"p{i}.png").write_bytes(b"never built")
+    jobs = slurm.run("squeue", "-h", "-o", "%i").stdout
     proc = farm("slurm", "--input", src, "--output", tmp_path / "out", "--chunk", "1", env=slurm.env)
     assert proc.returncode == 2 and "past this cluster's MaxArraySize (6" in proc.stderr, proc.stdout + proc.stderr
-    assert not slurm.run("squeue", "-h").stdout.strip()
+    assert slurm.run("squeue", "-h", "-o", "%i").stdout == jobs  # nothing was submitted
