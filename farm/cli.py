@@ -139,7 +139,7 @@ def run(argv):
             from . import slurm
             slurm.check_time(args.time)
             array_id, _ = slurm.submit(m, args)
-            if args.wait and array_id is not None:
+            if args.wait and not args.no_submit:
                 from .collect import counts, photo_rows
                 c = counts(photo_rows(m))
                 print(f"farm: {c['done']} done, {c['failed']} failed, {c['left'] + c['running']} left; summary "

@@ -117,7 +117,9 @@ def submit(m, opts):
     id), either None when nothing was submitted."""
     indices = list(range(len(m["chunks"]))) if opts.all else mf.incomplete_chunks(m)
     if not indices:
-        print(f"farm: every photo in {m['output']} is complete: nothing to submit", flush=True)
+        from .collect import collect
+        collect(m)  # what the collect job would have written
+        print(f"farm: every photo in {m['output']} is complete: nothing to submit; wrote summary.json", flush=True)
         return None, None
     array_script, collect_script = write_scripts(m, opts, indices)
     if opts.no_submit:

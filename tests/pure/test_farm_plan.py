@@ -183,3 +183,19 @@ def test_a_blender_that_cannot_start_is_one_line(tmp_path):
     state = json.loads((out / ".farm" / "tasks" / "chunk-0000.json").read_text())
     assert state["state"] == "failed" and not list(out.glob(".a.partial-*"))
     assert sorted(p.name for p in (out / ".farm").iterdir()) == ["logs", "manifest.json", "tasks"]  # no inputs/
+
+
+def test_nothing_left_to_submit_still_writes_the_summary(tmp_path):
+    src = _photos(tmp_path / "in", ["a.png", "b.png"])
+    out = tmp_path / "out"
+    assert _farm("plan", "--input", src, "--output", out, *OPTS).returncode == 0
+    for stem in ("a", "b"):  # results as the batch leaves them
+        (out / stem).mkdir()
+        (out / stem / f"{stem}.glb").write_bytes(b"glTF")
+        (out / stem / "report.json").write_text(json.dumps({"files": [f"{stem}.glb", "report.json"],
+                                                            "quality": {"verdict": "good"}, "total_seconds": 9.5}))
+    proc = _farm("slurm", "--output", out, "--wait")  # no sbatch needed: nothing is submitted
+    assert proc.returncode == 0 and "nothing to submit" in proc.stdout, proc.stdout + proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["counts"]["done"] == 2 and summary["verdicts"] == {"good": 2}
+    assert summary["timings"]["photo_seconds_mean"] == 9.5
