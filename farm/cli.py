@@ -174,5 +174,9 @@ def main(argv=None):
     except FarmError as err:
         print(f"farm: error: {err}", file=sys.stderr, flush=True)
         return 2
+    except OSError as err:  # a folder that cannot be written, a full disk: the file and the reason
+        where = f"{err.filename}: " if getattr(err, "filename", None) else ""
+        print(f"farm: error: {where}{err.strerror or err}", file=sys.stderr, flush=True)
+        return 2
     except KeyboardInterrupt:
         return 130
