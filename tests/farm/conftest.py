@@ -56,6 +56,6 @@ def slurm(tmp_path_factory):
         yield cluster
     finally:
         cluster.stop()
-        alive = [n for n, p in cluster.procs.items() if p.poll() is None]
+        alive = [n for n, p in cluster.procs.items() if p.poll() is None] + cluster.descendants()
         shutil.rmtree(base, ignore_errors=True)
         assert not alive, f"still running after stop: {alive}"

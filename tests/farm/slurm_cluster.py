@@ -3,7 +3,8 @@
 Everything lives in one temporary folder: its own munge key and socket, ``slurm.conf`` with free ports on
 127.0.0.1, state, spool, logs and pid files. The daemons run in the foreground (``-D``, ``-F``), so the
 process ids the test holds are the daemons themselves; ``stop`` cancels every job, asks ``scontrol shutdown``
-and then ends each daemon it started by its process id (SIGTERM, then SIGKILL), whatever happened before.
+and then ends each daemon it started by its process id (SIGTERM, then SIGKILL), and any job process left
+below them, whatever happened before.
 Needs root (SlurmUser=root), as CI and the developers' machines run.
 """
 
@@ -136,14 +137,34 @@ class SlurmCluster:
             text.append(f"--- {f.name}\n" + f.read_text(errors="replace")[-2000:])
         return "\n".join(text)
 
+    def descendants(self):
+        """Processes this cluster's daemons started (slurmstepd and the jobs below it): they carry this
+        cluster's SLURM_CONF in their environment, which nothing else on the machine has."""
+        mark = f"SLURM_CONF={self.conf}".encode()
+        own = {os.getpid()} | {p.pid for p in self.procs.values()}
+        pids = []
+        for d in Path("/proc").iterdir():
+            if not d.name.isdigit() or int(d.name) in own:
+                continue
+            try:
+                if mark in (d / "environ").read_bytes().split(b"\0"):
+                    pids.append(int(d.name))
+            except OSError:
+                continue
+        return pids
+
     def stop(self):
-        """Cancel the jobs, shut the daemons down, then end each process started here by its id."""
+        """Cancel the jobs and wait for them, shut the daemons down, then end by its id each process started
+        here: the daemons, and any job step that outlived them (slurmstepd survives its slurmd)."""
         if "slurmctld" in self.procs and self.procs["slurmctld"].poll() is None:
-            for cmd in (["scancel", "--full", "-u", "root"], ["scontrol", "shutdown"]):
-                try:
-                    self.run(*cmd, timeout=20, check=False)
-                except subprocess.TimeoutExpired:
-                    pass
+            try:
+                self.run("scancel", "--full", "-u", "root", timeout=20, check=False)
+                t0 = time.time()
+                while time.time() - t0 < 40 and self.run("squeue", "-h", timeout=20, check=False).stdout.strip():
+                    time.sleep(1)
+                self.run("scontrol", "shutdown", timeout=20, check=False)
+            except subprocess.TimeoutExpired:
+                pass
         for name in ("slurmd", "slurmctld", "munged"):
             p = self.procs.get(name)
             if p is None:
@@ -155,3 +176,12 @@ class SlurmCluster:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(timeout=10)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            left = self.descendants()
+            for pid in left:
+                try:
+                    os.kill(pid, sig)
+                except OSError:
+                    pass
+            if left:
+                time.sleep(3)
