@@ -206,6 +206,10 @@ def run(photo_path, options=None, progress=None, cancel=None):
                                   sampler_verts=recon.texture_sampler_verts, progress=stages.report)
     stages.end()
 
+    if path == "builtin":  # the face (jaw bone, blinks, visemes) is authored on the built-in body's topology
+        from .rigging.face import add_face
+        character, face_warnings = add_face(character)
+        warnings += face_warnings
     character.validate()
     numbers = dict(recon.numbers)
     warnings += recon.warnings

@@ -32,6 +32,7 @@ class Character:
     photo_translation: np.ndarray = None  # (3,) root translation in the photo pose
     camera: dict = None               # the photo's camera, or None
     metadata: dict = field(default_factory=dict)  # provenance, body model, paths, versions
+    shape_keys: dict = None           # {name: (V, 3) float32 offsets from rest_verts, metres}, or None
 
     @property
     def n_verts(self):
@@ -106,6 +107,9 @@ class Character:
                 fail("photo_pose must hold rotation matrices")
         if self.photo_translation is not None and np.shape(self.photo_translation) != (3,):
             fail(f"photo_translation must be (3,), got {np.shape(self.photo_translation)}")
+        for key, d in (self.shape_keys or {}).items():
+            if not isinstance(key, str) or not key or np.shape(d) != (nv, 3) or not np.all(np.isfinite(d)):
+                fail(f"shape key {key!r} must be a named ({nv}, 3) array of finite offsets")
         if not isinstance(self.metadata, dict):
             fail("metadata must be a dict")
         return self

@@ -21,7 +21,7 @@ from mathutils import Matrix
 
 from ..rigging.character import default_tails
 from ..geometry.rotations import mat_to_quat
-from . import material
+from . import material, shape_keys
 from .selection import CHARACTER_PROP
 from .axes import (BLENDER_FROM_BODY as C, from_blender, pose_bone_path, rest_orientations, rotations_from_blender, rotations_to_blender, to_blender)
 
@@ -245,6 +245,7 @@ def build_character(character, context, collection_name=None):
     mesh_obj.parent = arm_obj
     mesh_obj.matrix_parent_inverse = Matrix.Identity(4)
     _fill_vertex_groups(mesh_obj, character)
+    shape_keys.add_shape_keys(mesh_obj, character)
     mod = mesh_obj.modifiers.new("Armature", "ARMATURE")
     mod.object = arm_obj
     mod.use_vertex_groups = True
