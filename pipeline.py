@@ -133,6 +133,39 @@ def choose_path(options):
     return ("learned", []) if ready else ("builtin", [])
 
 
+# The learned path's camera is SPIN's weak perspective (an orthographic view scaled to the crop). Blender and the
+# self-check use pinhole cameras: the same view is a pinhole far away with a long lens. SPIN renders its own
+# results that way (5000 px focal length for its 224 px crop: 44.6 crop half-widths), and so does this.
+WEAK_PERSPECTIVE_FOCAL = 5000.0 / 112.0
+
+
+def learned_photo_camera(camera, width, height):
+    """A pinhole camera dict (``scene/camera.py``'s convention) that sees the learned character as the photo did,
+    from the learned path's record: the refined world → PIFu similarity (PIFu's space is its crop of the photo,
+    x right, y up, z towards the camera) and PIFu's crop window (``crop_box``: centre and side in photo pixels).
+    The weak-perspective record is kept beside the pinhole keys. None when the record lacks them."""
+    import numpy as np
+
+    try:
+        cx, cy, side = (float(v) for v in camera["crop_box"][:3])
+        sim = camera["world_to_pifu"]
+        scale, R, t = float(sim["scale"]), np.asarray(sim["R"], np.float64), np.asarray(sim["t"], np.float64)
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not (scale > 0 and side > 0 and R.shape == (3, 3) and t.shape == (3,) and np.all(np.isfinite(R))
+            and np.all(np.isfinite(t))):
+        return None
+    # pifu = scale·R·X + t; OpenCV camera axes are PIFu's with y and z flipped, moved back by the distance D at
+    # which the crop's half side spans WEAK_PERSPECTIVE_FOCAL half sides of focal length
+    flip = np.diag([1.0, -1.0, -1.0])
+    distance = WEAK_PERSPECTIVE_FOCAL / scale
+    out = dict(camera)
+    out.update(kind="pinhole_from_weak_perspective", width=int(width), height=int(height),
+               focal_px=WEAK_PERSPECTIVE_FOCAL * side / 2.0, cx=cx, cy=cy, R=(flip @ R).tolist(),
+               t=(flip @ t / scale + np.array([0.0, 0.0, distance])).tolist())
+    return out
+
+
 def _self_check(character, person, photo, numbers):
     """The finished character measured against the photo (``inference/checks/quality.py``): numbers and a verdict."""
     from .inference.checks.quality import assess
@@ -142,6 +175,40 @@ def _self_check(character, person, photo, numbers):
                   landmarks2d=None if person is None else person.landmarks2d,
                   visibility=None if person is None else person.visibility, fit_numbers=numbers,
                   estimated=() if person is None else person.estimated)
+
+
+def skipped_checks(quality, path, person, photo, character):
+    """{check: why it did not run} for every self-check that needs what this job did not have."""
+    from .inference.quality import LIMITS
+
+    mask = person.mask if person is not None else photo.mask
+    camera = character.camera
+    pinhole = isinstance(camera, dict) and all(k in camera for k in ("focal_px", "width", "height"))
+    no_camera = "the character has no photo camera"
+    why = {}
+    for name in LIMITS:
+        if name in quality["checks"]:
+            continue
+        if name in ("stretched_pct", "spikes", "spike_height_m"):
+            why[name] = "the character has no photo pose to compare the rest pose with"
+        elif name == "silhouette_iou":
+            why[name] = (no_camera if not pinhole else "there is no person mask" if mask is None
+                         else "the character has no photo pose to project")
+        elif name in ("landmark_error_pct", "worst_landmark_pct"):
+            if not pinhole:
+                why[name] = no_camera
+            elif person is None:
+                why[name] = ("the photo's own mask was used, so the built-in landmark detector did not run "
+                             "and there are no landmarks to compare the joints with")
+            else:
+                why[name] = "none of the photo's landmarks match a joint of this skeleton"
+        elif name == "fit_reproj_pct":
+            why[name] = ("the learned path fits no landmarks (HMR regresses the pose)" if path == "learned"
+                         else "the fit gave no landmark error")
+        elif name == "seen_pct":
+            why[name] = ("PIFu colours the whole surface, front and back; there is no seen share to measure"
+                         if path == "learned" else "the texture stage gave no seen share")
+    return why
 
 
 def run(photo_path, options=None, progress=None, cancel=None):
@@ -196,7 +263,13 @@ def run(photo_path, options=None, progress=None, cancel=None):
         smpl = SMPLModel.load(options.smpl_file)
         res = learned_path.reconstruct(photo, options.models_dir, smpl, mask=mask, threads=options.threads,
                                        rest_pose=options.rest_pose, progress=stages.report, cancel=stages.cancelled)
-        recon = Reconstruction(res.character, numbers=dict(res.stats))  # PIFu colours the vertices: no sampler
+        numbers = dict(res.stats)
+        recon = Reconstruction(res.character, numbers=numbers,  # PIFu colours the vertices: no sampler
+                               warnings=list(numbers.pop("warnings", [])))
+        recon.character.camera = learned_photo_camera(res.character.camera, photo.width, photo.height)
+        if recon.character.camera is None:
+            recon.warnings.append("The learned models gave no usable camera: the character has no photo camera, "
+                                  "and its outline was not checked against the photo.")
         stages.end()
 
     stages.begin("Texturing")
@@ -211,8 +284,11 @@ def run(photo_path, options=None, progress=None, cancel=None):
     warnings += recon.warnings
     stages.begin("Checking the character")
     quality = _self_check(character, person, photo, numbers)
+    quality["skipped"] = skipped_checks(quality, path, person, photo, character)
     stages.end()
     warnings += [w for w in quality["warnings"] if w not in warnings]
+    # one IoU in the report: the self-check's (the reconstruction's own, at another raster size, is left out)
+    numbers.pop("silhouette_iou", None)
     name = os.path.splitext(os.path.basename(photo_path))[0]
     character.name = name
     character.metadata.update({"photo": os.path.abspath(photo_path), "path": path})
@@ -225,7 +301,7 @@ def run(photo_path, options=None, progress=None, cancel=None):
         "faces": int(len(character.faces)),
         "bones": int(character.n_joints),
         "texture_size": int(options.texture_size),
-        "silhouette_iou": numbers.get("silhouette_iou"),
+        "silhouette_iou": quality["numbers"].get("silhouette_iou"),
         "fit": numbers,
         "quality": quality,
         "warnings": warnings,

@@ -190,12 +190,7 @@ def reconstruct_builtin(photo, person, options=None, progress=None):
         numbers.update(tex.numbers)
     numbers.update(fit_seconds=t_fit - t0, surface_seconds=t_surf - t_fit, texture_seconds=t_tex - t_surf,
                    total_seconds=time.perf_counter() - t0)
-    warnings = []
-    if numbers["reproj_pct"] > WARN_REPROJ_PCT:
-        warnings.append(f"The body fits the photo's landmarks loosely (mean error {numbers['reproj_pct']:.1f}% of "
-                        "the person's height): check the pose of the result.")
-    if numbers["silhouette_iou"] < WARN_IOU:
-        warnings.append(f"The character covers the person's outline poorly (IoU {numbers['silhouette_iou']:.2f}).")
+    warnings = []  # a loose fit and a poor outline are the self-check's to word (inference/quality.py), once
     if numbers["visibility"]["n_visible"] < WARN_VISIBLE:
         warnings.append(f"Only {numbers['visibility']['n_visible']} of 33 body landmarks are clearly visible: "
                         "a full-body photo with the limbs in view works best.")

@@ -7,8 +7,10 @@ import numpy as np
 
 PARTS_NAMED = 3  # a warning names at most this many body parts (more reads as a list, not a place); chosen by hand
 
-# joint-name keyword → body part (first match wins; the bone starting at a joint carries its name)
+# joint-name keyword → body part (first match wins; the bone starting at a joint carries its name). "hips" comes
+# before "hip": Mixamo's and the Unreal mannequin's root is "Hips", SMPL's "left_hip" starts the thigh
 PART_WORDS = (
+    (("pelvis", "root", "hips"), "hips"),
     (("toe", "foot", "ankle"), "foot"),
     (("lowerleg", "knee", "shin", "calf"), "lower leg"),
     (("upperleg", "thigh", "hip"), "thigh"),
@@ -19,7 +21,6 @@ PART_WORDS = (
     (("neck",), "neck"),
     (("head", "eye", "jaw", "skull"), "head"),
     (("spine", "chest", "torso", "belly"), "torso"),
-    (("pelvis", "root", "hips"), "hips"),
 )
 
 

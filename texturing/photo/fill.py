@@ -137,7 +137,7 @@ def same_garment(colours, ref, light_ratio=None, hue_tol=None):
     d = np.log(colours + GARMENT_LOG_FLOOR) - np.log(ref + GARMENT_LOG_FLOOR)
     shade = d.mean(axis=1)
     return (np.abs(shade) < np.log(light_ratio or LIGHT_RATIO)) & \
-        (np.abs(d - shade[:, None]).max(axis=1) < (hue_tol or HUE_TOL))
+        (np.abs(d - shade[:, None]).max(axis=1) < (HUE_TOL if hue_tol is None else hue_tol))
 
 
 def _sides(s, az, seen, colours, lo, nb, cap=None, outline=None, exclude=None):
