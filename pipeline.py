@@ -179,7 +179,7 @@ def _self_check(character, person, photo, numbers):
 
 def skipped_checks(quality, path, person, photo, character):
     """{check: why it did not run} for every self-check that needs what this job did not have."""
-    from .inference.quality import LIMITS
+    from .inference.checks.quality import LIMITS
 
     mask = person.mask if person is not None else photo.mask
     camera = character.camera

@@ -126,7 +126,7 @@ def test_add_operator_adds_a_learned_character(addon, clean_scene, job, learned_
     mask = job.scene.photo.mask
     uv, world = _blender_projection(cam, mesh, mask.shape)
     build.show_photo_pose(arm, False)
-    quality = _mod(addon, "inference.quality")
+    quality = _mod(addon, "inference.checks.quality")
     core_uv, _ = quality.project(build.from_blender(world - np.array(arm.location)), json.loads(arm["charphoto_camera"]))
     assert np.abs(uv - core_uv).max() < 0.5
     from scipy.ndimage import binary_dilation
