@@ -13,8 +13,10 @@ self-check's verdict), a summary at the end. Exit code: 0 when every photo succe
 ``--python-exit-code 1`` (before ``--python``) makes Blender exit 1 too if Python fails before this script's
 own handling starts. An internal error (a bug, not bad input) is one line naming a log file with its
 traceback, under the extension's user folder (``error_log.py``).
-The files of a photo are written into a hidden folder first and moved into place only when all of them
-exist, so a failed photo leaves nothing behind. Two photos whose stems differ only in letter case or Unicode
+The files of a photo are written into a staging folder under Blender's extension user folder first and moved
+into place only when all of them exist, so a failed photo leaves nothing behind; an earlier result in the
+same folder is replaced file by file (moved aside, the new files moved in, then deleted; put back on a
+failure), and only the files its report lists are ever touched. Two photos whose stems differ only in letter case or Unicode
 normalisation (``Me.jpg``, ``me.png``) would share one folder on Windows and macOS: the later one is refused,
 on every system, so a batch's output means the same wherever it is copied.
 ``tools/charphoto`` runs this with the dev environment.
@@ -159,12 +161,13 @@ def internal_error_line(err, package, what):
 
 
 def check_output_dir(path):
+    """The output folder exists (it is made) and can be written; nothing is written into it to find out."""
     try:
         os.makedirs(path, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".write-test-", delete=True)
-        probe.close()
     except OSError as err:
         raise _ArgumentError(f"--output {path}: cannot write there ({err.strerror or err})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise _ArgumentError(f"--output {path}: cannot write there (permission denied)")
 
 
 def enable_extension():
@@ -205,12 +208,41 @@ def enable_extension():
     return sys.modules[module]
 
 
-def _check_replaceable(folder, errors):
-    """Only a folder this batch wrote before (it holds our report.json) is ever replaced."""
-    if not (os.path.isdir(folder) and not os.path.islink(folder)
-            and os.path.isfile(os.path.join(folder, "report.json"))):
+def earlier_result(folder, errors, files_mod):
+    """The files an earlier result of this batch in ``folder`` wrote (its report.json lists them), [] when there
+    is no folder. Anything else is refused: a folder this batch did not write is never written into."""
+    if not os.path.lexists(folder):
+        return []
+    report = os.path.join(folder, "report.json")
+    listed = None
+    if os.path.isdir(folder) and not os.path.islink(folder) and os.path.isfile(report):
+        try:
+            with open(report, encoding="utf-8") as f:
+                listed = json.load(f).get("files")
+        except (OSError, ValueError, AttributeError):
+            listed = None
+    if not isinstance(listed, list):
         raise errors.InputError(f"{folder} already exists and is not an earlier result of this batch: "
                                 "choose another --output folder or move it away.")
+    return files_mod.listed_files(folder, listed)
+
+
+def _refuse_overwrite(folder, names, old, errors):
+    """A file of the new result whose name is taken by a file the earlier result did not write: refused."""
+    taken = [n for n in names if n not in old and os.path.lexists(os.path.join(folder, n))]
+    if taken:
+        raise errors.InputError(f"{os.path.join(folder, taken[0])} is in the way of this photo's result and was "
+                                "not written by this batch: move it away or choose another --output folder.")
+
+
+def expected_files(stem, args):
+    """The names a photo's result will have (checked against the user's files before the work starts)."""
+    names = [f"{stem}.{fmt}" for fmt in args.formats] + [f"{stem}_texture.png", "report.json"]
+    if not args.no_preview:
+        names.append("preview.png")
+    if args.preview_video:
+        names += ["preview.mp4", "preview.webp", "preview.gif"]
+    return names
 
 
 QUALITY_ORDER = ("poor", "usable", "good")
@@ -229,47 +261,60 @@ def _check_quality(report, min_quality, errors):
 
 
 def process_photo(pkg, photo, args, out_root):
-    """Build one character; returns its report. Raises CharPhotoError for bad input."""
+    """Build one character; returns its report. Raises CharPhotoError for bad input.
+
+    The files are written into a staging folder under Blender's extension user folder and moved into
+    ``out_root/<stem>`` only when all of them exist (``output_files.install_result``: an earlier result is
+    moved aside, then deleted, only once the new one is in; the user's own files there are never touched)."""
     import importlib
 
     pipeline = importlib.import_module(pkg.__name__ + ".pipeline")
     errors = importlib.import_module(pkg.__name__ + ".errors")
     scene_job = importlib.import_module(pkg.__name__ + ".scene.job")
+    files_mod = importlib.import_module(pkg.__name__ + ".output_files")
 
     options = pipeline.Options(texture_size=args.texture, target_faces=args.faces, rest_pose=args.rest_pose,
                                path=args.path, models_dir=args.models_dir, smpl_file=args.smpl,
                                threads=args.threads)
     stem = os.path.splitext(os.path.basename(photo))[0]
     final = os.path.join(out_root, stem)
-    if os.path.lexists(final):
-        _check_replaceable(final, errors)  # before the work, so a refusal costs nothing
-    partial = tempfile.mkdtemp(prefix=f".{stem}.partial-", dir=out_root)
+    old = earlier_result(final, errors, files_mod)  # before the work, so a refusal costs nothing
+    _refuse_overwrite(final, expected_files(stem, args), old, errors)
+    staging = files_mod.staging_dir(pkg.__name__, f"{stem[:40]}-")
+    keep_staging = False
     try:
+        partial = os.path.join(staging, "new")
+        os.mkdir(partial)
         with _quiet(not args.debug):
             result = pipeline.run(photo, options)
         report = result.report
         _check_quality(report, args.min_quality, errors)  # before the build: a refused photo costs no export
         t0 = time.perf_counter()
         with _quiet(not args.debug):
-            files, warnings = scene_job.build_and_export(result.character, partial, args.formats, mocap=args.mocap,
-                                                         photo_pose=args.photo_pose,
-                                                         preview_picture=not args.no_preview,
-                                                         preview_video=args.preview_video,
-                                                         mocap_stack=args.stack, bone_names=args.bone_names)
+            _, warnings = scene_job.build_and_export(result.character, partial, args.formats, mocap=args.mocap,
+                                                     photo_pose=args.photo_pose,
+                                                     preview_picture=not args.no_preview,
+                                                     preview_video=args.preview_video,
+                                                     mocap_stack=args.stack, bone_names=args.bone_names)
         report["seconds"]["Building and exporting"] = round(time.perf_counter() - t0, 3)
         report["total_seconds"] = round(sum(report["seconds"].values()), 3)
         report["warnings"] += warnings
-        report["files"] = sorted(files + ["report.json"])
+        # every file this result holds, one by one: a later run deletes these and only these
+        report["files"] = sorted(files_mod.files_under(partial) + ["report.json"])
+        old = earlier_result(final, errors, files_mod)  # as it is now, after the work
+        _refuse_overwrite(final, report["files"], old, errors)
+        report["replaced"] = old
         with open(os.path.join(partial, "report.json"), "w", encoding="utf-8") as f:
             json.dump(report, f, indent=2)
-        if os.path.lexists(final):
-            _check_replaceable(final, errors)
-            shutil.rmtree(final)
-        os.replace(partial, final)
+        try:
+            files_mod.install_result(partial, final, report["files"], old, staging)
+        except files_mod.NotInstalledError:
+            keep_staging = True  # the new result stays where the message says it is
+            raise
         return report
     finally:
-        if os.path.isdir(partial):
-            shutil.rmtree(partial, ignore_errors=True)
+        if not keep_staging:
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 def run_photos(pkg, args, photos):

@@ -86,7 +86,8 @@ class CHARPHOTO_OT_export(CharacterOperator, ExportHelper):
 
         written = export_character(context, character_objects(context), bpy.path.abspath(self.filepath),
                                    self.file_format, bone_names=self.bone_names)
-        self.report({"INFO"}, f"Exported {os.path.basename(written[0])}")
+        tex = f"; texture: {os.path.basename(written[1])}" if len(written) > 1 else ""
+        self.report({"INFO"}, f"Exported {os.path.basename(written[0])}{tex}")
         return {"FINISHED"}
 
 

@@ -147,8 +147,13 @@ def export_character(context, objs, path, file_format="GLB", bone_names="builtin
     with its texture as ``<stem>_texture.png`` beside it; the selection and active object are kept. ``bone_names``:
     "builtin" or "mixamo" (the exported skeleton's naming).
 
+    ``path`` is the user's choice (the file browser marks an existing file, as Blender's exporters do); the
+    texture beside it is not, so an existing ``<stem>_texture.png`` is never overwritten: the texture then gets
+    the first free ``<stem>_texture.001.png`` … name (the .glb and .fbx embed it either way).
+
     Returns the paths written.
     """
+    from ..output_files import free_path
     from .assemble import save_texture
 
     if file_format not in FORMATS:
@@ -158,5 +163,5 @@ def export_character(context, objs, path, file_format="GLB", bone_names="builtin
     export = export_fbx if file_format == "FBX" else export_glb
     with _selection_kept(context):
         written = [export(context, objs.armature, objs.mesh, path, bone_names=bone_names)]
-    tex = save_texture(objs, os.path.splitext(path)[0] + "_texture.png")
+    tex = save_texture(objs, free_path(os.path.splitext(path)[0] + "_texture.png"))
     return written + ([tex] if tex else [])

@@ -6,6 +6,7 @@ Workbench with texture colours is fast and runs headless in the PyPI bpy wheel.
 """
 
 import os
+import shutil
 import tempfile
 
 import bpy
@@ -56,8 +57,8 @@ def render_preview(collection, photo_path, out_path, height=768):
 
     scene = bpy.data.scenes.new("CharPhoto Preview")
     world = bpy.data.worlds.new("CharPhoto Preview World")
-    # the intermediate frames go beside the output (a folder the user chose), never elsewhere
-    tmpdir = tempfile.mkdtemp(prefix=".charphoto-preview-", dir=os.path.dirname(os.path.abspath(out_path)))
+    # the two renders are intermediate files: the system's temporary folder, never the user's
+    tmpdir = tempfile.mkdtemp(prefix="charphoto-preview-")
     try:
         scene.collection.children.link(collection)
         world.color = (0.8, 0.8, 0.82)
@@ -107,6 +108,4 @@ def render_preview(collection, photo_path, out_path, height=768):
     finally:
         bpy.data.scenes.remove(scene)
         bpy.data.worlds.remove(world)
-        for f in os.listdir(tmpdir):
-            os.remove(os.path.join(tmpdir, f))
-        os.rmdir(tmpdir)
+        shutil.rmtree(tmpdir, ignore_errors=True)

@@ -10,7 +10,9 @@ afterwards, whatever happens.
 
 Output: an MP4 (H.264) through Blender's own FFmpeg where the build has it (the PNG frames are encoded by
 the sequencer of a second temporary scene), otherwise an animated WebP (or GIF where Pillow has no WebP
-animation) written with Pillow. The frames are kept as PNG in ``<stem>_frames/`` beside the video.
+animation) written with Pillow. The frames are kept as PNG in ``<stem>_frames/`` beside the video
+(``<stem>_frames.001/`` … when that folder already holds frames: nothing there is deleted or overwritten).
+Blender's intermediate renders go to the system's temporary folder, never the user's.
 
 Workbench (the default) renders a frame in well under a second even headless; it uses flat lighting
 with cavity shading (the headless studio light renders far too dark in the bpy wheel) and Workbench's
@@ -29,6 +31,7 @@ import numpy as np
 from mathutils import Matrix, Vector
 
 from ..errors import InputError
+from ..output_files import free_path
 from .build import evaluated_vertices
 
 PHOTO_POSE = "Photo Pose"    # the single-frame track scene/build.py adds; not a clip
@@ -283,13 +286,16 @@ def _render_frame(scene, frame, path):
     """
     scene.frame_start = scene.frame_end = frame
     scene.frame_current = frame
-    folder = os.path.dirname(path)
-    scene.render.filepath = os.path.join(folder, ".render_")
-    bpy.ops.render.render(animation=True, scene=scene.name)
-    made = os.path.join(folder, f".render_{frame:04d}.png")
-    if not os.path.isfile(made):
-        raise InputError(f"Blender rendered no frame into {folder} (is the folder writable?).")
-    os.replace(made, path)
+    folder = tempfile.mkdtemp(prefix="charphoto-frame-")  # Blender names the file: render it aside, then move
+    try:
+        scene.render.filepath = os.path.join(folder, "render_")
+        bpy.ops.render.render(animation=True, scene=scene.name)
+        made = os.path.join(folder, f"render_{frame:04d}.png")
+        if not os.path.isfile(made):
+            raise InputError(f"Blender rendered no frame into {folder} (is the temporary folder writable?).")
+        shutil.move(made, path)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 # --- encoding --------------------------------------------------------------------------------------
@@ -325,8 +331,8 @@ def _encode_mp4(frame_paths, out_path, fps, resolution, added):
     ff.constant_rate_factor = "HIGH"
     ff.ffmpeg_preset = "GOOD"
     ff.audio_codec = "NONE"
-    # beside the output: the user chose that folder (nothing goes to the system temp directory)
-    tmpdir = tempfile.mkdtemp(prefix=".charphoto-video-", dir=os.path.dirname(os.path.abspath(out_path)))
+    # the encoder's own output name is Blender's: encode in the system's temporary folder, then move
+    tmpdir = tempfile.mkdtemp(prefix="charphoto-video-")
     try:
         r.filepath = os.path.join(tmpdir, "preview")
         bpy.ops.render.render(animation=True, scene=enc.name)
@@ -445,10 +451,10 @@ def preview_video_steps(character_objects, out_path_stem, *, resolution=480, sec
         out_path = out_path[: -len(ext)]
     frames_dir = out_path + "_frames"
     out_path += ext
+    # frames already there are the user's (an earlier preview they kept): a new folder, never deleted frames
+    if os.path.isdir(frames_dir) and any(f.startswith("frame_") for f in os.listdir(frames_dir)):
+        frames_dir = free_path(frames_dir)
     os.makedirs(frames_dir, exist_ok=True)
-    for f in os.listdir(frames_dir):
-        if f.startswith("frame_") and f.endswith(".png"):
-            os.remove(os.path.join(frames_dir, f))
 
     state = _State(arm)
     added = []              # (bpy.data collection, ID) to remove afterwards, objects first

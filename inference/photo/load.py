@@ -88,9 +88,13 @@ def _open_image(path, max_pixels=None):
     from PIL import Image, ImageOps, UnidentifiedImageError
 
     name = os.path.basename(path)
-    Image.MAX_IMAGE_PIXELS = MAX_PIXELS
     try:
         img = Image.open(path)
+        # the size from the header, checked here: Pillow's own guard (Image.MAX_IMAGE_PIXELS) is a setting of the
+        # whole process, shared with every add-on, so it is neither changed nor relied on
+        if img.width * img.height > MAX_PIXELS:
+            img.close()
+            raise Image.DecompressionBombError(img.size)
         try:
             orientation = int(img.getexif().get(0x0112, 1) or 1)
         except Exception:  # a damaged EXIF block must not stop the photo
