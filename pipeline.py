@@ -7,6 +7,7 @@ forced); otherwise the built-in path. Only ``operators/`` and ``batch.py`` hand 
 """
 
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -71,12 +72,49 @@ class Result:
     report: dict = field(default_factory=dict)
 
 
+CANCELLED = "Cancelled by the user; nothing was added."
+CANCEL_POLL_S = 0.02  # how often the cancel points below read the flag (a few µs each)
+
+
+class _CancelPoints:
+    """Every function call the job makes on its thread is a cancel point (``sys.setprofile`` on that thread only):
+    the core's stages poll ``cancel`` between their steps, but a step (a fit, an unwrap, a bake) can run for
+    seconds without one, and ESC must stop the job within 0.5 s. The flag is read at most every CANCEL_POLL_S; a
+    set flag raises ``CancelledError`` from the call about to start, as a KeyboardInterrupt would. Only a single
+    native call longer than that (one onnxruntime run, one xatlas chart batch) delays it. A profiler already
+    running on the thread (a developer's cProfile) is left alone, and so is a job without a cancel flag."""
+
+    def __init__(self, cancel):
+        self._cancel = cancel
+        self._next = 0.0
+        self._active = False
+
+    def _hook(self, frame, event, arg):
+        if event in ("call", "c_call"):
+            now = time.perf_counter()
+            if now >= self._next:
+                self._next = now + CANCEL_POLL_S
+                if self._cancel():
+                    raise CancelledError(CANCELLED)  # Python unsets the hook as it raises; arm() sets it again
+
+    def arm(self):
+        if self._cancel is not None and (self._active or sys.getprofile() is None):
+            self._active = True
+            sys.setprofile(self._hook)
+
+    def disarm(self):
+        if self._active:
+            sys.setprofile(None)
+            self._active = False
+
+
 class _Stages:
     """Times stages and maps each stage's own 0–1 progress onto the whole job's."""
 
     def __init__(self, progress, cancel):
         self._progress = progress
         self._cancel = cancel
+        self.points = _CancelPoints(cancel)
         self.seconds = {}
         self._done = 0.0
         self._stage = None
@@ -87,10 +125,11 @@ class _Stages:
 
     def check_cancel(self):
         if self._cancel is not None and self._cancel():
-            raise CancelledError("Cancelled by the user; nothing was added.")
+            raise CancelledError(CANCELLED)
 
     def begin(self, stage):
         self.check_cancel()
+        self.points.arm()  # again: code that caught an earlier cancel point's error unset it
         self._stage, self._t0 = stage, time.perf_counter()
         self.report(0.0)
 
@@ -212,9 +251,25 @@ def skipped_checks(quality, path, person, photo, character):
 
 
 def run(photo_path, options=None, progress=None, cancel=None):
-    """Photo → Result(character, report). Raises CharPhotoError subclasses for anything the user can fix."""
+    """Photo → Result(character, report). Raises CharPhotoError subclasses for anything the user can fix.
+
+    With ``cancel``, the job stops within a fraction of a second once it returns True (``_CancelPoints``), and
+    whatever it stops with is reported as the cancel it is (a cancel point inside a model runner would
+    otherwise read as that model's failure)."""
     options = (options or Options()).check()
     stages = _Stages(progress, cancel)
+    stages.points.arm()
+    try:
+        return _run(photo_path, options, progress, stages)
+    except Exception:
+        if stages.cancelled():
+            raise CancelledError(CANCELLED) from None
+        raise
+    finally:
+        stages.points.disarm()
+
+
+def _run(photo_path, options, progress, stages):
     t_start = time.perf_counter()
     warnings = []
 

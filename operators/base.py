@@ -19,7 +19,7 @@ from ..addon_package import PACKAGE
 from ..error_log import internal_error_message, write_error_log
 from ..errors import CancelledError, CharPhotoError
 from ..scene.selection import CHARACTER_PROP, character_objects, find_character  # noqa: F401  (the operators' API)
-from .job_runner import JobMonitor
+from .job_runner import JobMonitor, claim, release
 
 def os_error_message(err):
     """One line for an ``OSError``: the file and the system's reason."""
@@ -85,24 +85,43 @@ class CharacterOperator(CharPhotoOperator):
 
 
 class _WindowProgress:
-    """The view of a modal job in Blender's window: the progress cursor, the status bar text, the timer."""
+    """The view of a modal job in Blender's window: the progress cursor, the status bar text, the timer.
+
+    The status text goes to the workspace of the event being handled (``follow``): the user may switch
+    workspaces while the job runs, and the one the job started in may be gone by then."""
 
     def __init__(self, context, timer):
         self._wm = context.window_manager
-        self._workspace = context.workspace
+        self._workspace = None
         self._timer = timer
         self._wm.progress_begin(0, 100)
+        self.follow(context)
+
+    def follow(self, context):
+        workspace = getattr(context, "workspace", None)
+        if workspace != self._workspace:
+            self._clear_text()
+            self._workspace = workspace
+
+    def _clear_text(self):
+        try:
+            if self._workspace is not None:
+                self._workspace.status_text_set(None)
+        except ReferenceError:  # the workspace was deleted meanwhile
+            pass
 
     def show(self, fraction, text):
         self._wm.progress_update(int(max(0.0, min(1.0, fraction)) * 100))
-        if self._workspace is not None:
-            self._workspace.status_text_set(text)
+        try:
+            if self._workspace is not None:
+                self._workspace.status_text_set(text)
+        except ReferenceError:
+            self._workspace = None
 
     def close(self):
         self._wm.event_timer_remove(self._timer)
         self._wm.progress_end()
-        if self._workspace is not None:
-            self._workspace.status_text_set(None)
+        self._clear_text()
 
 
 class JobOperator(CharPhotoOperator):
@@ -113,34 +132,53 @@ class JobOperator(CharPhotoOperator):
     timer_interval = 0.1
     block_input = False  # True: other events are swallowed while the job runs (main-thread steps edit the scene)
     _monitor = None
+    _view = None
 
     def finish_job(self, context, result):
         raise NotImplementedError
 
     def start_job(self, context, job):
+        """Run ``job``: one at a time (a second one is refused with a message naming the first)."""
+        claim(job, self.job_title)
         if bpy.app.background or context.window is None:
-            return self.finish_job(context, job.run_sync())
-        job.start()
-        wm = context.window_manager
-        view = _WindowProgress(context, wm.event_timer_add(self.timer_interval, window=context.window))
-        self._monitor = JobMonitor(job, view, lambda result: self.finish_job(context, result), self.job_title)
+            try:
+                result = job.run_sync()
+            finally:
+                release(job, force=True)
+            return self.finish_job(context, result)
+        try:
+            job.start()
+            wm = context.window_manager
+            self._view = _WindowProgress(context, wm.event_timer_add(self.timer_interval, window=context.window))
+        except BaseException:
+            job.cancel()
+            release(job)
+            raise
+        self._monitor = JobMonitor(job, self._view, lambda result: self.finish_job(context, result), self.job_title)
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
     def modal(self, context, event):
-        return self.guarded(context, self._modal_step, event)
+        try:
+            return self.guarded(context, self._modal_step, event)
+        finally:
+            if self._monitor is not None and self._monitor.closed:
+                release(self._monitor.job)
 
     def _modal_step(self, context, event):
+        self._view.follow(context)
         if event.type == "ESC" and event.value == "PRESS":
             return self._monitor.escape()
         if event.type != "TIMER":
             return {"RUNNING_MODAL"} if self.block_input else {"PASS_THROUGH"}
-        return self._monitor.timer()
+        # the result is built with the context of this event, not the one the job started in
+        return self._monitor.timer(lambda result: self.finish_job(context, result))
 
     def on_failure(self, context):
         if self._monitor is not None:
             self._monitor.job.cancel()
             self._monitor.close()
+            release(self._monitor.job)
 
     def cancel(self, context):  # Blender ends the modal operator (file closed, window gone)
         self.on_failure(context)

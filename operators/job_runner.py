@@ -12,12 +12,16 @@ hand-off of the result to the main thread.
   job's exception there, with the worker's traceback, for the operator's error net.
 
 Both jobs also run synchronously (``run_sync``), which is what headless Blender does.
+
+One job at a time (``claim``/``release``): a second job started while one runs is refused with a message that
+names the running one. A cancelled worker stops at its next cancel point (``pipeline._CancelPoints``: a fraction
+of a second) and holds the slot until it has stopped.
 """
 
 import threading
 from dataclasses import dataclass
 
-from ..errors import CancelledError
+from ..errors import CancelledError, InputError
 
 RUNNING_MODAL = {"RUNNING_MODAL"}
 
@@ -79,6 +83,14 @@ class ThreadJob:
     def cancel(self):
         self._cancel.set()
 
+    def active(self):
+        """Still working (not started counts: it is about to); no side effects, unlike ``poll`` of a StepJob."""
+        with self._lock:
+            return not self._done
+
+    def stopping(self):
+        return self._cancel.is_set()
+
     def poll(self):
         with self._lock:
             return JobState(running=not self._done, fraction=self._fraction, stage=self._stage,
@@ -90,7 +102,46 @@ class ThreadJob:
 
     def run_sync(self):
         """Run the work on the calling thread (headless); returns its result or raises its exception."""
-        return self._work(lambda fraction, stage: None, self.cancelled)
+        try:
+            return self._work(lambda fraction, stage: None, self.cancelled)
+        finally:
+            with self._lock:
+                self._done = True
+
+
+_slot_lock = threading.Lock()
+_active = {"job": None, "title": ""}
+
+
+def running_job():
+    """(job, title) of the job that holds the slot and is still running, or (None, '')."""
+    with _slot_lock:
+        job = _active["job"]
+        if job is not None and not job.active():
+            _active["job"], _active["title"] = None, ""
+            job = None
+        return job, _active["title"]
+
+
+def claim(job, title):
+    """Take the one job slot for ``job``; InputError naming the job that holds it."""
+    with _slot_lock:
+        other = _active["job"]
+        if other is not None and other is not job and other.active():
+            stopping = other.stopping()
+            raise InputError(
+                f"{_active['title']} is still {'stopping after its cancel' if stopping else 'running'}: one job "
+                f"runs at a time. {'Try again in a moment' if stopping else 'Wait for it to finish or press ESC to cancel it'}, "
+                "then start this again.")
+        _active["job"], _active["title"] = job, title
+
+
+def release(job, force=False):
+    """Give the slot back (only ``job``'s own); a cancelled worker still running keeps it until it stops, unless
+    ``force`` (a synchronous run, over once it returns)."""
+    with _slot_lock:
+        if _active["job"] is job and (force or not job.active()):
+            _active["job"], _active["title"] = None, ""
 
 
 class StepJob:
@@ -111,6 +162,12 @@ class StepJob:
 
     def cancel(self):
         self._cancel = True
+
+    def active(self):
+        return self._state.running
+
+    def stopping(self):
+        return self._cancel
 
     def poll(self):
         if not self._state.running:
@@ -159,7 +216,9 @@ class JobMonitor:
         self._view.show(self.job.poll().fraction, f"{self._title}: cancelling…")
         return RUNNING_MODAL
 
-    def timer(self):
+    def timer(self, finish=None):
+        """A timer tick. ``finish``: the operator's hand-off for this tick's context (default: the one given
+        when the monitor was made)."""
         state = self.job.poll()
         if state.running:
             if not state.cancel_requested:
@@ -167,7 +226,11 @@ class JobMonitor:
                                                 " — ESC to cancel")
             return RUNNING_MODAL
         self.close()
-        return self._finish(state.result())  # raises the job's exception here, on the main thread
+        return (finish or self._finish)(state.result())  # raises the job's exception here, on the main thread
+
+    @property
+    def closed(self):
+        return self._closed
 
     def close(self):
         """Close the view once (also called by the operator's error net and its ``cancel``)."""

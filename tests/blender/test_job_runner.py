@@ -156,3 +156,36 @@ def test_add_operator_has_no_redo_panel_that_could_start_a_second_job(addon):
     assert "REGISTER" not in add.bl_options and "UNDO" in add.bl_options
     base = importlib.import_module(addon.__name__ + ".operators.base")
     assert issubclass(add, base.JobOperator)
+
+
+def test_a_second_job_is_refused_while_one_runs(jr, addon, rendered_photos, clean_scene):
+    """One job at a time: while a job holds the slot, Add (and every other job) is refused with a message naming
+    the running job, and the scene is left as it was; once the job is over the slot is free again."""
+    import bpy
+
+    gate = threading.Event()
+    running = jr.ThreadJob(lambda progress, cancelled: gate.wait(10)).start()
+    jr.claim(running, "Character from Photo")
+    photo = next(p for p in rendered_photos if p["name"] == "a_pose_average")["photo"]
+    before = len(bpy.data.objects)
+    try:
+        with pytest.raises(RuntimeError, match="Character from Photo is still running: one job runs at a time"):
+            bpy.ops.charphoto.add_character(filepath=photo)
+        assert len(bpy.data.objects) == before
+        assert jr.running_job()[0] is running
+    finally:
+        gate.set()
+        running.join(5)
+    assert jr.running_job() == (None, "")  # a finished job gives the slot back
+
+
+def test_each_tick_hands_the_result_to_that_ticks_finish(jr):
+    """The result is built with the context of the timer event that sees the job done (``timer(finish)``), not
+    with the one captured when the job started (the user may have switched workspace, or the file changed)."""
+    job = jr.ThreadJob(lambda progress, cancelled: "built").start()
+    job.join(5)
+    started_with = []
+    monitor = jr.JobMonitor(job, RecordingView(), lambda r: started_with.append(r) or {"FINISHED"}, "Test job")
+    now = []
+    assert monitor.timer(lambda r: now.append(r) or {"FINISHED"}) == {"FINISHED"}
+    assert now == ["built"] and started_with == []
