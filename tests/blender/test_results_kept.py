@@ -60,8 +60,21 @@ def pristine(addon, batch_script, job, tmp_path_factory):
     """One batch result, made once; each test gets its own copy of it (the earlier result it replaces)."""
     out = tmp_path_factory.mktemp("pristine")
     before = _temp_entries()
-    report = batch_script.process_photo(addon, job.photo, _args(batch_script, job, out, "--format", "blend,glb"),
-                                        str(out))
+    scene_job = _mod(addon, "scene.job")
+    real = scene_job.build_and_export
+    seen = {}
+
+    def watched(character, out_dir, *a, **kw):  # what the user's folder holds while the files are written
+        seen["out_dir"], seen["listing"] = out_dir, sorted(os.listdir(out))
+        return real(character, out_dir, *a, **kw)
+
+    scene_job.build_and_export = watched
+    try:
+        report = batch_script.process_photo(addon, job.photo, _args(batch_script, job, out, "--format", "blend,glb"),
+                                            str(out))
+    finally:
+        scene_job.build_and_export = real
+    report["_seen"] = seen
     return out, report, before
 
 
@@ -76,7 +89,10 @@ def first_result(pristine, tmp_path):
 def test_a_result_holds_only_its_files_and_no_temporary_ones(addon, first_result):
     out, folder, report, before = first_result
     assert sorted(os.listdir(out)) == ["standin"]  # no hidden partial folder beside it
+    # nor while it was being written: the files were staged outside the user's folder
+    assert report["_seen"]["listing"] == [] and not report["_seen"]["out_dir"].startswith(str(out.parent))
     names = sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
+    report = {k: v for k, v in report.items() if k != "_seen"}
     assert names == report["files"] and not any(n.startswith(".") for n in names)
     assert _temp_entries() <= before  # the preview's renders went to the system temp folder, and were removed
     jobs = bpy.utils.extension_path_user(addon.__name__, path="jobs")
