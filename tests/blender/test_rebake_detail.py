@@ -56,8 +56,23 @@ def _texture(addon, mesh):
     return _mod(addon, "scene.material").image_to_array(img)[..., :3].astype(np.float64) / 255.0
 
 
-def _high_frequency_energy(img, side=4096):
-    """Mean squared difference from a 2-texel blur, on the image brought to ``side``² (bilinear)."""
+def _chart_interior(addon, mesh, side=4096, margin=6):
+    """Texels at least ``margin`` texels inside the UV charts at ``side``² (chart edges and the gutter fill make
+    steps of their own, whatever the texture holds)."""
+    from scipy.ndimage import binary_erosion
+
+    me = mesh.data
+    uv = np.empty(len(me.loops) * 2, np.float32)
+    me.uv_layers.active.data.foreach_get("uv", uv)
+    t = _mod(addon, "texturing.bake").rasterize(uv.reshape(-1, 3, 2), side)
+    covered = np.zeros((side, side), bool)
+    covered[t.rows, t.cols] = True
+    return binary_erosion(covered, iterations=margin)
+
+
+def _high_frequency_energy(img, interior, side=4096):
+    """Mean squared difference from a 2-texel blur inside the charts, on the image brought to ``side``²
+    (bilinear)."""
     from PIL import Image
     from scipy.ndimage import gaussian_filter
 
@@ -65,20 +80,21 @@ def _high_frequency_energy(img, side=4096):
         img = np.dstack([np.asarray(Image.fromarray(img[..., c].astype(np.float32)).resize((side, side),
                                                                                          Image.BILINEAR))
                          for c in range(3)])
-    return float(np.mean((img - gaussian_filter(img, sigma=(2, 2, 0))) ** 2))
+    return float(np.mean(((img - gaussian_filter(img, sigma=(2, 2, 0))) ** 2)[interior]))
 
 
 def test_a_4096_rebake_has_more_detail_than_the_1024_it_replaces(addon, character):
     """First re-baked at 1024² (the photo's detail, as much as 1024² holds), then at 4096²: the larger one holds
     more of the photo's fine detail than the 1024² texture it replaces."""
     arm, mesh = character
-    first = _high_frequency_energy(_texture(addon, mesh))
+    interior = _chart_interior(addon, mesh)
+    first = _high_frequency_energy(_texture(addon, mesh), interior)
     assert bpy.ops.charphoto.rebake(size="1024") == {"FINISHED"}
-    e1024 = _high_frequency_energy(_texture(addon, mesh))
+    e1024 = _high_frequency_energy(_texture(addon, mesh), interior)
     assert bpy.ops.charphoto.rebake(size="4096") == {"FINISHED"}
     after_img = _texture(addon, mesh)
     assert after_img.shape[:2] == (4096, 4096)
-    e4096 = _high_frequency_energy(after_img)
+    e4096 = _high_frequency_energy(after_img, interior)
     print(f"high-frequency energy: first bake {first:.2e}, 1024² re-bake {e1024:.2e}, 4096² re-bake {e4096:.2e} "
           f"({e4096 / e1024:.1f}× the 1024²)")
     assert e1024 > 3 * first  # the re-bake projects the photo (the first bake had only smooth vertex colours)
