@@ -69,6 +69,11 @@ def check_onnx_contract(spec, path):
         sess = ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
     except Exception as err:  # onnxruntime raises its own exception types for damaged files
         return f"{name}: not a readable ONNX model ({str(err).splitlines()[0][:200]})"
+    return session_contract_problem(spec, sess, name)
+
+
+def session_contract_problem(spec, sess, name):
+    """'' when the loaded session ``sess`` honours ``spec``, else a message naming the file ``name``."""
     meta = sess.get_modelmeta().custom_metadata_map
     contract = meta.get(CONTRACT_KEY)
     if contract is None:
@@ -146,10 +151,11 @@ def open_model(key, models_dir=None, path=None, threads=0):
     if not os.path.isfile(path):
         raise ModelError(f"{spec.label}: '{spec.filename}' not found in the learned models folder "
                          f"({os.path.dirname(path) or 'not set'}); export it with tools/export_learned.py")
-    msg = check_onnx_contract(spec, path)
+    sess = open_session(path, threads, spec.label)  # loaded once: the contract is checked on this session
+    msg = session_contract_problem(spec, sess, os.path.basename(path))
     if msg:
         raise ModelError(f"{spec.label}: {msg}")
-    return open_session(path, threads, spec.label)
+    return sess
 
 
 def run_checked(session, feeds, what):
