@@ -154,7 +154,9 @@ def learned_models_ready(options):
         return False, "no learned models folder is set"
     bad = [s for s in check_models(options.models_dir) if not s.ok]
     if bad:
-        return False, "; ".join(f"{s.spec.filename}: {s.message}" for s in bad)
+        # a message names its file already when the file was read; only "not found" needs the name
+        return False, "; ".join(s.message if s.message.startswith(s.spec.filename) else f"{s.spec.filename}: {s.message}"
+                                for s in bad)
     if not options.smpl_file or not os.path.isfile(options.smpl_file):
         return False, "the SMPL model file is not set or not found"
     return True, ""

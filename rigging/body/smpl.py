@@ -229,6 +229,10 @@ def check_family(data, name="The file"):
     f = np.asarray(data["f"])
     if f.ndim != 2 or f.shape[1] != 3 or f.size == 0 or f.min() < 0 or f.max() >= N_VERTS:
         raise ModelError(f"{name} is not a usable SMPL model: its faces are damaged.")
+    for key in ("v_template", "weights", "posedirs", "shapedirs", "J_regressor"):
+        if not np.all(np.isfinite(np.asarray(data[key], dtype=np.float64))):
+            raise ModelError(f"{name} is not a usable SMPL model: {key} holds NaN or infinite values (the file is "
+                             "damaged).")
 
 
 # --- the model ----------------------------------------------------------------------------------
