@@ -170,6 +170,9 @@ def _parse_hierarchy(tok):
     return names, np.array(parents), np.array(offsets, float), np.array(end_sites, float), channels, chan_lines
 
 
+MAX_VALUE = 1e6  # largest channel value a motion holds (a million cm, inches or degrees)
+
+
 def parse_bvh(text, source=""):
     """Parse BVH text into a :class:`BVHClip`. ``source`` (a file name) only labels messages."""
     lines = text.splitlines()
@@ -182,7 +185,11 @@ def parse_bvh(text, source=""):
     if tok.peek() is None or tok.peek().upper() != "HIERARCHY":
         line = tok.items[0][1] if tok.items else 1
         raise InputError(f"BVH line {line}: a BVH file starts with 'HIERARCHY'.")
-    names, parents, offsets, end_sites, channels, _ = _parse_hierarchy(tok)
+    try:
+        names, parents, offsets, end_sites, channels, _ = _parse_hierarchy(tok)
+    except RecursionError:  # the parser recurses per level: a chain of thousands of joints is no skeleton
+        raise InputError("BVH hierarchy is nested too deeply (hundreds of joints in one chain): this is not a "
+                         "body's skeleton.") from None
 
     n = motion_at + 1
 
@@ -239,6 +246,10 @@ def parse_bvh(text, source=""):
     if not np.all(np.isfinite(data)):
         k = int(np.flatnonzero(~np.isfinite(data).all(axis=1))[0])
         raise InputError(f"BVH line {body[k][0] + 1}: values must be finite numbers.")
+    if np.abs(data).max(initial=0.0) > MAX_VALUE:  # kilometres or millions of degrees: not a motion
+        k = int(np.flatnonzero((np.abs(data) > MAX_VALUE).any(axis=1))[0])
+        raise InputError(f"BVH line {body[k][0] + 1}: values beyond ±{MAX_VALUE:g} are not motion capture "
+                         "(the file is damaged or not in any unit a BVH uses).")
 
     J = len(names)
     rotations = np.empty((n_frames, J, 3, 3))

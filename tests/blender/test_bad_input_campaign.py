@@ -366,10 +366,11 @@ MUTATIONS = st.lists(st.tuples(st.sampled_from(["delete", "duplicate", "swap", "
 
 def _mutate(text, mutations):
     lines = text.splitlines()
-    for kind, where, payload in mutations:
+    for m, (kind, where, payload) in enumerate(mutations):
         if not lines:
             break
-        i = min(int(where * len(lines)), len(lines) - 1)
+        # spread over the file (hypothesis favours 0.0, which would always hit the first line)
+        i = min(int(((where + 0.618034 * (m + 1)) % 1.0) * len(lines)), len(lines) - 1)
         if kind == "delete":
             del lines[i]
         elif kind == "duplicate":
@@ -394,7 +395,7 @@ def test_campaign_bvh_generated(addon, character, tmp_path):
     counter = {"n": 0}
 
     @seed(SEED)
-    @settings(max_examples=60, derandomize=True, deadline=None, database=None,
+    @settings(max_examples=100, derandomize=True, deadline=None, database=None,
               suppress_health_check=list(HealthCheck))
     @given(MUTATIONS)
     def case(mutations):
