@@ -42,7 +42,8 @@ class CHARPHOTO_OT_apply_mocap(CharacterOperator, ImportHelper):
 
 
 class CHARPHOTO_OT_rebake(CharacterOperator):
-    """Re-bake the character's texture at another size through the same UVs"""
+    """Project the character's photo onto it again at another texture size (the same UVs; the existing texture
+    where the photo does not show the surface)"""
 
     bl_idname = "charphoto.rebake"
     bl_label = "Re-bake Texture"
