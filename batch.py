@@ -218,7 +218,9 @@ def earlier_result(folder, errors, files_mod):
     if os.path.isdir(folder) and not os.path.islink(folder) and os.path.isfile(report):
         try:
             with open(report, encoding="utf-8") as f:
-                listed = json.load(f).get("files")
+                doc = json.load(f)
+            # a report that lists no files (damaged, or from an older batch) owns only itself
+            listed = doc.get("files") if isinstance(doc.get("files"), list) else ["report.json"]
         except (OSError, ValueError, AttributeError):
             listed = None
     if not isinstance(listed, list):
