@@ -5,8 +5,9 @@
 
 The whole job (``pipeline.run``, bpy-free) runs on a worker thread as the Add operator runs it. First once to
 the end, recording every time the job polls its cancel flag: the longest gap between two polls inside a stage
-is the worst a cancel there can wait. Then, for each stage, ``--cancels`` runs set the flag at evenly spread
-moments inside that stage (from the first run's timings) and measure how long the job takes to stop.
+is the worst a cancel there can wait (a single native call: an unwrap, a marching cubes, a decimation). Then,
+for each stage, ``--cancels`` runs set the flag at evenly spread moments inside that stage (from the first run's
+timings) and measure how long the job takes to stop.
 ``--path learned`` uses the stand-in models (tests/fixtures/learned_job.py; needs ``onnx``).
 """
 
@@ -134,13 +135,15 @@ def main():
             if isinstance(out.get("error"), errors.CancelledError) and r.set_time is not None:
                 stops.append(out["end"] - r.set_time)
             elif r.set_time is None:
-                stops.append(0.0)  # the stage ended before the planned moment: nothing to wait for
+                stops.append(None)  # the stage ended before the planned moment (a faster run): not measured
             else:
                 stops.append(float("inf"))  # finished or failed despite the flag
-        worst = max(stops) if stops else 0.0
+        measured = [x for x in stops if x is not None]
+        worst = max(measured) if measured else 0.0
         worst_all = max(worst_all, worst, gap)
         flag = "" if max(worst, gap) <= BOUND_S else "  over the bound"
-        print(f"{stage:<26} {seconds:8.2f} {gap:11.3f}s {worst:17.3f}s{flag}")
+        shown = f"{worst:17.3f}s" if measured else f"{'n/a':>18}"
+        print(f"{stage:<26} {seconds:8.2f} {gap:11.3f}s {shown} ({len(measured)} cancel run(s)){flag}")
     print(f"worst: {worst_all:.3f} s (bound {BOUND_S} s)")
     return 0 if worst_all <= BOUND_S else 1
 
