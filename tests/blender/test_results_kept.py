@@ -51,8 +51,18 @@ def _digests(folder):
             for p in sorted(Path(folder).rglob("*")) if p.is_file()}
 
 
+@pytest.fixture(scope="module", autouse=True)
+def private_temp(tmp_path_factory):
+    """The system temporary folder, as this process sees it, is a private one here: what is left in it is this
+    module's (other processes on the machine share the real one)."""
+    folder = tmp_path_factory.mktemp("system-temp")
+    saved, tempfile.tempdir = tempfile.tempdir, str(folder)
+    yield folder
+    tempfile.tempdir = saved
+
+
 def _temp_entries():
-    return {n for n in os.listdir(tempfile.gettempdir()) if n.startswith("charphoto-") and "home" not in n}
+    return set(os.listdir(tempfile.gettempdir()))
 
 
 @pytest.fixture(scope="module")
