@@ -93,7 +93,7 @@ class PhotoProjection:
         self.centre = -R.T @ t  # the camera's position in the body frame
 
     def __call__(self, positions, normals, face_index=None):
-        from ..texturing.bake import sample_pixels
+        from ..geometry.image import sample_pixels
 
         h, w = self.rgb.shape[:2]
         uv, z = self.project(positions, self.camera)
@@ -117,7 +117,8 @@ def rebake_texture(objs, size, progress=None):
     texture where the photo does not show the surface); every user of the old image gets the new one. Returns
     the new image. InputError when the photo it records is gone (naming its path) or the mesh has changed."""
     from ..inference.photo.load import load_photo
-    from ..texturing.bake import bake_sampler, sample_image
+    from ..geometry.image import sample_image
+    from ..texturing.bake import bake_sampler
 
     mesh = objs.mesh
     img = texture_image(objs) if mesh is not None else None
