@@ -110,6 +110,8 @@ def rasterize(uv, depth, faces, height, width, chunk=1_500_000, coverage_only=Fa
     best_face = np.full(height * width, -1, np.int64)
     best_b = np.zeros((height * width, 3))
     for pix, F in scan(px, py, (A, B, C, ok), height, width, ZBUFFER_EDGE_EPS, max(chunk // 16, 1)):
+        if len(pix) == 0:  # a batch of triangles that covers no pixel centre (all thin or off the photo)
+            continue
         if coverage_only:
             cover[pix] = True
             continue
