@@ -42,7 +42,8 @@ class CHARPHOTO_OT_apply_mocap(CharacterOperator, ImportHelper):
 
 
 class CHARPHOTO_OT_rebake(CharacterOperator):
-    """Re-bake the character's texture at another size through the same UVs"""
+    """Project the character's photo onto it again at another texture size (the same UVs; the existing texture
+    where the photo does not show the surface)"""
 
     bl_idname = "charphoto.rebake"
     bl_label = "Re-bake Texture"
@@ -86,7 +87,8 @@ class CHARPHOTO_OT_export(CharacterOperator, ExportHelper):
 
         written = export_character(context, character_objects(context), bpy.path.abspath(self.filepath),
                                    self.file_format, bone_names=self.bone_names)
-        self.report({"INFO"}, f"Exported {os.path.basename(written[0])}")
+        tex = f"; texture: {os.path.basename(written[1])}" if len(written) > 1 else ""
+        self.report({"INFO"}, f"Exported {os.path.basename(written[0])}{tex}")
         return {"FINISHED"}
 
 
