@@ -28,11 +28,13 @@ import time
 
 import bpy
 import numpy as np
-from mathutils import Matrix, Vector
+from mathutils import Vector
 
 from ..errors import InputError
 from ..output_files import free_path
 from .build import evaluated_vertices
+from .video_encode import default_container, encode_mp4, encode_pillow  # noqa: F401  (default_container: the operator's)
+from .video_plan import clip_tracks, frame_distance, orbit_matrix, plan_frames, smooth
 
 PHOTO_POSE = "Photo Pose"    # the single-frame track scene/build.py adds; not a clip
 ENGINES = ("WORKBENCH", "EEVEE", "CYCLES")
@@ -42,80 +44,6 @@ BACKGROUND = (0.86, 0.87, 0.89)
 GROUND = (0.72, 0.72, 0.73)
 LIGHT_DIRECTION = (0.4, 0.4, 0.8)   # Workbench: towards the light (shadow falls behind-left of a front view)
 FRAME_PATTERN = "frame_{:04d}.png"
-
-
-# --- planning (numpy, no scene changes) -------------------------------------------------------------
-
-def _clip_tracks(armature_obj):
-    """[(track, first frame, last frame)] for every NLA track holding a clip (the photo pose excluded)."""
-    ad = armature_obj.animation_data
-    out = []
-    for track in (ad.nla_tracks if ad else ()):
-        strips = [s for s in track.strips if s.action is not None]
-        if track.name == PHOTO_POSE or not strips:
-            continue
-        out.append((track, min(s.frame_start for s in strips), max(s.frame_end for s in strips)))
-    return out
-
-
-def plan_frames(clips, scene_fps, *, fps=24, turntable_seconds=2.0, seconds_per_clip=None,
-                orbit_degrees_per_second=20.0, start_frame=1):
-    """The preview's frames: (segment index per frame, NLA time per frame, camera angle per frame in degrees).
-
-    Segment 0 is the rest-pose turntable (one full turn in ``turntable_seconds``); segment k ≥ 1 plays
-    clip k-1, given as (first frame, last frame) in the scene's frames at ``scene_fps``, in real time at the
-    preview's ``fps``: its whole length (last frame included) or ``seconds_per_clip`` (looped when longer than
-    the clip). The camera keeps orbiting at ``orbit_degrees_per_second`` during the clips.
-    """
-    n_turn = max(0, int(round(turntable_seconds * fps)))
-    seg = [np.zeros(n_turn, np.int64)]
-    times = [np.full(n_turn, float(start_frame))]
-    steps = [np.full(n_turn, 360.0 / max(n_turn, 1))]
-    for k, (first, last) in enumerate(clips, start=1):
-        length = max(0.0, float(last) - float(first))           # scene frames
-        if seconds_per_clip is None:
-            n = int(math.floor(length / scene_fps * fps + 1e-6)) + 1
-        else:
-            n = max(1, int(round(seconds_per_clip * fps)))
-        t = np.arange(n) * (scene_fps / fps)                    # scene frames after the clip's start
-        if length > 0:
-            t = np.where(t > length + 1e-6, np.mod(t, length), t)
-        else:
-            t = np.zeros(n)
-        seg.append(np.full(n, k, np.int64))
-        times.append(first + t)
-        steps.append(np.full(n, orbit_degrees_per_second / fps))
-    seg, times, steps = (np.concatenate(a) for a in (seg, times, steps))
-    angles = np.concatenate([[0.0], np.cumsum(steps)[:-1]]) if len(steps) else steps
-    return seg, times, angles
-
-
-def frame_distance(radius, height, fov):
-    """Distance of a perspective camera (field of view ``fov``) orbiting a vertical axis that keeps a body of
-    ``height`` whose points lie within ``radius`` of the axis in view from every side."""
-    half = 1.1 * max(height / 2.0, radius)
-    return half / math.tan(fov / 2.0) + radius
-
-
-def smooth(values, window):
-    """Moving average along axis 0 (edge values repeated), same length."""
-    window = int(window)
-    if window <= 1 or len(values) < 2:
-        return np.asarray(values, np.float64)
-    pad = window // 2
-    v = np.pad(np.asarray(values, np.float64), ((pad, window - 1 - pad),) + ((0, 0),) * (np.ndim(values) - 1),
-               mode="edge")
-    c = np.cumsum(np.concatenate([np.zeros((1,) + v.shape[1:]), v]), axis=0)
-    return (c[window:] - c[:-window]) / window
-
-
-def orbit_matrix(target, distance, angle_deg, elevation_deg=10.0):
-    """World matrix of a camera at ``angle_deg`` around +Z (0 = in front, on -Y) looking at ``target``."""
-    a, e = math.radians(angle_deg), math.radians(elevation_deg)
-    offset = Vector((math.sin(a) * math.cos(e), -math.cos(a) * math.cos(e), math.sin(e))) * distance
-    loc = Vector(target.tolist()) + offset
-    rot = (-offset).to_track_quat("-Z", "Y").to_matrix().to_4x4()
-    return Matrix.Translation(loc) @ rot
 
 
 # --- the temporary set ------------------------------------------------------------------------------
@@ -298,77 +226,6 @@ def _render_frame(scene, frame, path):
         shutil.rmtree(folder, ignore_errors=True)
 
 
-# --- encoding --------------------------------------------------------------------------------------
-
-def _encode_mp4(frame_paths, out_path, fps, resolution, added):
-    """Encode the PNG frames to H.264 MP4 with Blender's FFmpeg through a temporary sequencer scene."""
-    enc = bpy.data.scenes.new("CharPhoto Preview Encode")
-    added.append((bpy.data.scenes, enc))
-    r = enc.render
-    r.resolution_x = r.resolution_y = int(resolution)
-    r.resolution_percentage = 100
-    r.fps, r.fps_base = int(fps), 1.0
-    r.use_sequencer = True
-    r.use_compositing = False
-    enc.view_settings.view_transform = "Standard"
-    enc.view_settings.look = "None"
-    enc.display_settings.display_device = "sRGB"
-    ed = enc.sequence_editor_create()
-    strips = getattr(ed, "strips", None)
-    if strips is None:
-        strips = ed.sequences
-    strip = strips.new_image("frames", frame_paths[0], 1, 1)
-    for p in frame_paths[1:]:
-        strip.elements.append(os.path.basename(p))
-    enc.frame_start, enc.frame_end = 1, len(frame_paths)
-    im = r.image_settings
-    if hasattr(im, "media_type"):
-        im.media_type = "VIDEO"
-    im.file_format = "FFMPEG"
-    ff = r.ffmpeg
-    ff.format = "MPEG4"
-    ff.codec = "H264"
-    ff.constant_rate_factor = "HIGH"
-    ff.ffmpeg_preset = "GOOD"
-    ff.audio_codec = "NONE"
-    # the encoder's own output name is Blender's: encode in the system's temporary folder, then move
-    tmpdir = tempfile.mkdtemp(prefix="charphoto-video-")
-    try:
-        r.filepath = os.path.join(tmpdir, "preview")
-        bpy.ops.render.render(animation=True, scene=enc.name)
-        made = [f for f in os.listdir(tmpdir) if f.lower().endswith(".mp4")]
-        if len(made) != 1:
-            raise InputError(f"Blender's FFmpeg wrote no video (found {made}).")
-        shutil.move(os.path.join(tmpdir, made[0]), out_path)
-    finally:
-        shutil.rmtree(tmpdir, ignore_errors=True)
-
-
-def _encode_pillow(frame_paths, out_path, fps, container):
-    from PIL import Image
-
-    frames = []
-    for p in frame_paths:
-        with Image.open(p) as im:
-            frames.append(im.convert("RGB"))
-    duration = int(round(1000.0 / fps))
-    if container == "WEBP":
-        frames[0].save(out_path, save_all=True, append_images=frames[1:], duration=duration, loop=0,
-                       quality=85, method=1)
-    else:
-        pal = [f.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE) for f in frames]
-        pal[0].save(out_path, save_all=True, append_images=pal[1:], duration=duration, loop=0, disposal=1,
-                    optimize=False)
-
-
-def default_container():
-    if bpy.app.build_options.codec_ffmpeg:
-        return "MP4"
-    from PIL import features
-
-    return "WEBP" if features.check("webp_anim") else "GIF"
-
-
 # --- entry point -----------------------------------------------------------------------------------
 
 def render_preview_video(character_objects, out_path_stem, *, resolution=480, seconds_per_clip=None,
@@ -433,7 +290,7 @@ def preview_video_steps(character_objects, out_path_stem, *, resolution=480, sec
 
     user_scene = bpy.context.scene
     scene_fps = user_scene.render.fps / user_scene.render.fps_base
-    clips = _clip_tracks(arm)
+    clips = clip_tracks(arm)
     seg, times, angles = plan_frames([(a, b) for _, a, b in clips], scene_fps, fps=fps,
                                      turntable_seconds=turntable_seconds, seconds_per_clip=seconds_per_clip,
                                      orbit_degrees_per_second=orbit_degrees_per_second,
@@ -542,9 +399,9 @@ def preview_video_steps(character_objects, out_path_stem, *, resolution=480, sec
             yield 0.05 + 0.9 * (i + 1) / n, f"Rendered frame {i + 1} of {n}"
         yield 0.96, "Writing the video"
         if container == "MP4":
-            _encode_mp4(paths, out_path, fps, resolution, added)
+            encode_mp4(paths, out_path, fps, resolution, added)
         else:
-            _encode_pillow(paths, out_path, fps, container)
+            encode_pillow(paths, out_path, fps, container)
     finally:
         state.restore()
         for data, idb in added:
