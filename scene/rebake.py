@@ -76,7 +76,7 @@ class PhotoProjection:
 
     def __init__(self, photo_rgb, camera, verts, faces):
         from ..geometry.raster import rasterize
-        from ..inference.checks.quality import project
+        from ..geometry.camera import project
 
         self.rgb, self.camera = photo_rgb, camera
         self.project = project
