@@ -7,7 +7,7 @@ import re
 import time
 
 import pytest
-from farm_helpers import BATCH_OPTS, farm
+from farm_helpers import BATCH_OPTS, building, farm
 
 SLURM_OPTS = ["--chunk", "2", "--partition", "test", "--time", "15:00", "--cpus-per-task", "1", "--mem", "1G",
               "--concurrency", "2", "--sbatch=--comment=charphoto-test"]
@@ -93,13 +93,14 @@ def test_failed_photo_killed_task_and_resubmission(slurm, first_batch, make_phot
     before = _results(out)
     (src / "q1_broken.png").write_bytes(b"\x89PNG\r\n\x1a\n this is no image")  # fails, then q2 still runs
     make_photos(src, ["q2.png", "q3.png"])  # q3 is killed while it builds
+    submitted = time.time()
     sub = farm("slurm", "--input", src, "--output", out, *SLURM_OPTS, *BATCH_OPTS, env=slurm.env)
     assert sub.returncode == 0, sub.stdout + sub.stderr
     m = json.loads((out / ".farm" / "manifest.json").read_text())
     assert m["chunks"][3:] == [["q1_broken.png", "q2.png"], ["q3.png"]]
     array_id = re.search(r"submitted job array (\d+) \(2 task\(s\): 3-4\)", sub.stdout).group(1)  # only those
     t0 = time.time()
-    while not list(out.glob(".q3.partial-*")):  # q3 is being built
+    while not building("q3", submitted):  # q3 is being built
         assert time.time() - t0 < 180, farm("status", "--output", out).stdout
         time.sleep(0.2)
     slurm.run("scancel", f"{array_id}_4")

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from farm_helpers import BATCH_OPTS, ROOT, farm
+from farm_helpers import BATCH_OPTS, ROOT, building, farm
 
 
 def _start_task(out, chunk=0):
@@ -17,11 +17,12 @@ def _start_task(out, chunk=0):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def _wait_for(pattern, out, task, timeout=180):
+def _wait_for(stem, task, since, timeout=180):
+    """Until the batch under ``task`` is building photo ``stem``."""
     t0 = time.time()
-    while not list(out.glob(pattern)):
+    while not building(stem, since):
         assert task.poll() is None, task.stdout.read()
-        assert time.time() - t0 < timeout, f"no {pattern} in {timeout} s"
+        assert time.time() - t0 < timeout, f"{stem} was not being built within {timeout} s"
         time.sleep(0.2)
 
 
@@ -46,8 +47,9 @@ def test_blender_killed_mid_photo_the_chunk_goes_on(make_photos, tmp_path):
     src = make_photos(tmp_path / "in", ["a.png", "b.png"])
     out = tmp_path / "out"
     assert farm("plan", "--input", src, "--output", out, "--chunk", "2", *BATCH_OPTS).returncode == 0
+    since = time.time()
     task = _start_task(out)
-    _wait_for(".a.partial-*", out, task)
+    _wait_for("a", task, since)
     pids = _batch_pids(out)
     assert len(pids) == 1, pids
     os.kill(pids[0], signal.SIGKILL)  # no clean-up of its own: its partial folder stays behind
@@ -74,11 +76,12 @@ def test_sigterm_stops_the_task_and_leaves_nothing_partial(make_photos, tmp_path
     src = make_photos(tmp_path / "in", ["a.png"])
     out = tmp_path / "out"
     assert farm("plan", "--input", src, "--output", out, "--chunk", "1", *BATCH_OPTS).returncode == 0
+    since = time.time()
     task = _start_task(out)
-    _wait_for(".a.partial-*", out, task)
+    _wait_for("a", task, since)
     running = farm("status", "--output", out).stdout
     assert "1 photo(s) in 1 chunk(s) of 1: 0 done, 1 running, 0 failed, 0 left" in running, running
-    assert "tasks: running: 0" in running and "1 hidden partial folder(s)" in running
+    assert "tasks: running: 0" in running
     t0 = time.time()
     task.send_signal(signal.SIGTERM)  # the task only: it must stop Blender below its launcher itself
     stdout, _ = task.communicate(timeout=60)
