@@ -215,7 +215,8 @@ def _self_check(character, person, photo, numbers):
     return assess(character, mask=mask,
                   landmarks2d=None if person is None else person.landmarks2d,
                   visibility=None if person is None else person.visibility, fit_numbers=numbers,
-                  estimated=() if person is None else person.estimated)
+                  estimated=() if person is None else person.estimated, photo=photo.rgb,
+                  world=None if person is None else person.world)
 
 
 def skipped_checks(quality, path, person, photo, character):

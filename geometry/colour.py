@@ -26,3 +26,12 @@ def linear_to_srgb8(lin):
     scale = float((1 << _LUT_BITS) - 1)
     idx = np.clip(np.asarray(lin, dtype=np.float32) * np.float32(scale) + np.float32(0.5), 0, scale)
     return _LIN_TO_SRGB8[idx.astype(np.int32)]
+
+
+def srgb_to_lab(c):
+    """sRGB in [0, 1] (…×3) to CIE L*a*b* (D65): distances there track what a person sees as a colour change."""
+    lin = srgb_to_linear(c)
+    M = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]])
+    xyz = lin @ M.T / np.array([0.95047, 1.0, 1.08883])
+    f = np.where(xyz > 216 / 24389, np.cbrt(xyz), (24389 / 27 * xyz + 16) / 116)
+    return np.stack([116 * f[..., 1] - 16, 500 * (f[..., 0] - f[..., 1]), 200 * (f[..., 1] - f[..., 2])], axis=-1)

@@ -34,10 +34,13 @@ be what is wrong). The verdict is the worst of the checks: each has a limit for
 import numpy as np
 
 from ...geometry.camera import project
+from .appearance import skin_hue_check, texture_checks
+from .garment import hip_bulge_check, leg_gap_checks
+from .pose import pose_checks
 from ...geometry.mesh import unique_edges
 from ...rigging.body.words import body_part, estimated_sentence, group_parts, parts_phrase
 from .tuning import (EDGE_PERCENTILE, FAR_M, LIMITS, LONG_EDGE_M, OWN_FAR_M, OWN_RATIO, OWN_SLACK_M,
-                     RENDER_SIDE, SPIKE_ANY_M, SPIKE_FACTOR, SPIKE_M, STRETCH_MIN_M, STRETCH_RATIO, VISIBLE_MIN)
+                     SPIKE_ANY_M, SPIKE_FACTOR, SPIKE_M, STRETCH_MIN_M, STRETCH_RATIO, VISIBLE_MIN)
 
 VERDICTS = ("poor", "usable", "good")
 
@@ -125,12 +128,13 @@ def _pinhole(camera):
 
 
 def _grade(name, value):
-    if value is None:
+    if value is None or name not in LIMITS:
         return None
-    kind, good, usable = LIMITS[name]
-    if kind == "max":
-        return "good" if value <= good else "usable" if value <= usable else "poor"
-    return "good" if value >= good else "usable" if value >= usable else "poor"
+    kind, good, usable = LIMITS[name]  # a limit of None: that grade is never left through this check
+    sign = 1.0 if kind == "max" else -1.0
+    if usable is not None and sign * value > sign * usable:
+        return "poor"
+    return "usable" if good is not None and sign * value > sign * good else "good"
 
 
 # ------------------------------------------------------------------------------------------ the check
@@ -144,7 +148,7 @@ def _vertex_parts(character, posed, heads, tails, bones, part_of_joint):
     idx = np.asarray(character.skin_indices, dtype=np.int64)
     dominant = idx[np.arange(len(idx)), np.argmax(w, axis=1)]
     if posed is None:
-        return part_of_joint[dominant]
+        return part_of_joint[dominant], None
     G = photo_pose_transforms(character)[bones]
     p_heads = G[:, :3, 3]
     p_tails = p_heads + np.einsum("bij,bj->bi", G[:, :3, :3], tails - heads)
@@ -157,15 +161,18 @@ def _vertex_parts(character, posed, heads, tails, bones, part_of_joint):
     d_dom = np.linalg.norm(posed - a - t[:, None] * d, axis=1)
     # far from every bone in the photo too: its weights
     own = (d_dom <= OWN_RATIO * d_near + OWN_SLACK_M) | (d_near > OWN_FAR_M)
-    return np.where(own, part_of_joint[dominant], part_of_joint[bones[near]])
+    return np.where(own, part_of_joint[dominant], part_of_joint[bones[near]]), d_near
 
 
-def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=None, estimated=()):
+def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=None, estimated=(), photo=None,
+           world=None):
     """Measure ``character`` and grade it (see the module docstring).
 
     ``mask``: the person mask (H×W bool, photo pixels) for the silhouette; ``landmarks2d`` (33×2 photo pixels,
     BlazePose order) and ``visibility`` (33) for the joint residuals; ``fit_numbers``: the reconstruction's
-    numbers (``reproj_pct`` is graded); ``estimated``: sentences naming body parts that were outside the photo.
+    numbers (``reproj_pct`` is graded); ``estimated``: sentences naming body parts that were outside the photo;
+    ``photo``: the photo (H×W×3 float in [0, 1]) for the texture and face checks; ``world``: BlazePose's world
+    landmarks (33×3 metres, y down) for the pose checks.
     """
     rest = np.asarray(character.rest_verts, dtype=np.float64)
     faces = np.asarray(character.faces, dtype=np.int64)
@@ -173,12 +180,13 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     part_of_joint = np.array([body_part(n) for n in names])
     heads, tails, bones = bone_segments(character)
     posed = photo_pose_verts(character)
-    vpart = _vertex_parts(character, posed, heads, tails, bones, part_of_joint)
+    vpart, posed_dist = _vertex_parts(character, posed, heads, tails, bones, part_of_joint)
     numbers, checks, warnings = {}, {}, []
 
     def record(name, value, sentence=None):
         grade = _grade(name, value)
-        checks[name] = {"value": value, "good": LIMITS[name][1], "usable": LIMITS[name][2], "grade": grade}
+        limits = LIMITS.get(name, (None, None, None))
+        checks[name] = {"value": value, "good": limits[1], "usable": limits[2], "grade": grade}
         numbers[name] = value
         if grade in ("usable", "poor") and sentence:
             checks[name]["warning"] = sentence
@@ -254,15 +262,28 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     numbers["mesh_width_m"] = round(mesh_w, 3)
     numbers["skeleton_width_m"] = round(skel_w, 3)
 
-    # -- silhouette against the person mask (photo camera)
+    # -- silhouette against the person mask, texture, face and garment: one raster of the photo pose
     camera = character.camera
-    if mask is not None and posed is not None and _pinhole(camera):
-        iou, _ = _silhouette(posed, faces, vpart, camera, np.asarray(mask, bool), False)
-        parts = [] if _grade("silhouette_iou", iou) == "good" else \
-            _silhouette(posed, faces, vpart, camera, np.asarray(mask, bool), True)[1]
-        record("silhouette_iou", round(iou, 4),
-               f"Silhouette: the character covers the person's outline poorly (IoU {iou:.2f}), most around "
-               f"{parts_phrase(parts)}.")
+    height_px = (fit_numbers or {}).get("person_height_px")
+    if posed is not None and _pinhole(camera):
+        from .seen import PhotoView
+
+        view = PhotoView(posed, faces, vpart[faces[:, 0]], camera, mask=mask, photo=photo,
+                         texture=character.texture, loop_uvs=character.loop_uvs,
+                         vertex_colors=character.vertex_colors)
+        phrase = _phrase
+        if view.mask is not None:
+            iou, parts = _silhouette(view, vpart)
+            record("silhouette_iou", round(iou, 4),
+                   f"Silhouette: the character covers the person's outline poorly (IoU {iou:.2f}), most around "
+                   f"{parts_phrase(parts)}.")
+        for row in (texture_checks(view, phrase) + skin_hue_check(view, landmarks2d, visibility)
+                    + leg_gap_checks(view, landmarks2d, visibility, height_px)):
+            record(*row)
+    for row in hip_bulge_check(dist, posed_dist, vpart):
+        record(*row)
+    for row in pose_checks(landmarks2d, visibility, world, fit_numbers, height_px):
+        record(*row)
 
     # -- fit residuals: photo-pose joints against the landmarks
     if landmarks2d is not None and _pinhole(camera) and character.photo_pose is not None:
@@ -301,28 +322,24 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     return {"verdict": verdict, "numbers": numbers, "checks": checks, "warnings": warnings, "poor_checks": failed}
 
 
-def _silhouette(posed, faces, vpart, camera, mask, name_parts):
-    """IoU of the posed character's raster against the mask, and (when ``name_parts``) the parts where they
-    disagree most: each wrong pixel takes the part of the nearest projected vertex."""
+def _phrase(parts):
+    return parts_phrase(group_parts(parts)[0])
+
+
+def _silhouette(view, vpart):
+    """IoU of the posed character's raster against the mask, and the parts where they disagree most: each wrong
+    pixel takes the part of the nearest projected vertex."""
     from scipy.spatial import cKDTree
 
-    from ...geometry.image import downscale_mask
-    from ...geometry.raster import rasterize
-
-    H0, W0 = int(camera["height"]), int(camera["width"])
-    s = min(1.0, RENDER_SIDE / max(H0, W0))
-    H, W = max(1, int(round(H0 * s))), max(1, int(round(W0 * s)))
-    uv, z = project(posed, camera)
-    uv = uv * np.array([W / W0, H / H0])
-    cover = rasterize(uv, z, faces, H, W, coverage_only=True)
-    m = downscale_mask(mask, H, W) if mask.shape != (H, W) else mask
+    cover, m = view.cover, view.mask
     union = (cover | m).sum()
     iou = float((cover & m).sum() / union) if union else 0.0
-    if not name_parts or not cover.any():
+    if _grade("silhouette_iou", iou) == "good" or not cover.any():
         return iou, []
     rr, cc = np.nonzero(cover ^ m)
-    _, nearest = cKDTree(uv[z > 0]).query(np.stack([cc + 0.5, rr + 0.5], axis=1))
-    parts, _ = group_parts(vpart[z > 0][nearest])
+    front = view.depth_ok
+    _, nearest = cKDTree(view.uv[front]).query(np.stack([cc + 0.5, rr + 0.5], axis=1))
+    parts, _ = group_parts(vpart[front][nearest])
     return iou, parts
 
 

@@ -48,3 +48,16 @@ LIMITS = {
 # issue 14): "good" passes issue 16's gates (0.5 % far vertices, 8 cm edges, 1.35× width) and shows no flaw one
 # notices; "usable" has flaws one notices but that leave a character (webbing between the feet, a flap of
 # coat); "poor" has spikes, sheets blown apart, limbs torn off.
+
+SEEN_DEPTH_M = 0.03     # a front-facing face within this depth of the z-buffer at its centre is seen; by hand
+# texture and face checks (appearance.py); by hand, from what a person calls "another colour"
+COLOUR_DE = 25.0        # Lab ΔE76 beyond which a back colour matches no seen colour of its part (~ a new hue)
+FOREIGN_DE = 25.0       # Lab ΔE76 beyond which a texture colour is nowhere on the person in the photo
+MIN_SEEN_FACES = 30     # a part needs this many seen faces to be its own colour reference
+PALETTE_SAMPLES = 4000  # even subsample of a palette (speed only: ~1 ms per 10 k queries)
+SKIN_HUE_DEG = 50.0     # the Lab hue of human skin of every tone under white light (≈ 40–60°)
+FACE_DISC = 0.6         # the face's skin sample: a disc of this × the eye–mouth distance round nose–mouth
+# garment checks (garment.py); by hand
+LEG_APART_FRAC = 0.06   # rows where the legs' centre lines are this share of the height apart are compared
+LEG_PROBE_FRAC = 0.5    # the middle half of the space between the legs' centre lines is probed for a gap
+MIN_LEG_ROWS = 5        # fewer comparable rows than this: no leg-gap check
