@@ -323,6 +323,7 @@ def run_photos(pkg, args, photos):
     """Build every photo's character; one line per photo and a summary. Returns the exit code (0 or 1)."""
     errors = __import__(pkg.__name__ + ".errors", fromlist=["CharPhotoError"])
     done, failed = 0, 0
+    verdicts = dict.fromkeys(("good", "usable", "poor"), 0)  # the closing line's count of each verdict
     t_all = time.perf_counter()
     for photo, stem, refusal in plan_outputs(photos):
         name = os.path.basename(photo)
@@ -345,12 +346,14 @@ def run_photos(pkg, args, photos):
                 traceback.print_exc()
             continue
         done += 1
+        verdicts[_verdict(report)] = verdicts.get(_verdict(report), 0) + 1
         extra = f", {len(report['warnings'])} warning(s): " + "; ".join(report["warnings"]) if report["warnings"] else ""
         print(f"ok {name} ({report['total_seconds']:.1f} s): quality {_verdict(report)}, "
               f"{report['vertices']} vertices, {report['bones']} bones"
               f" -> {os.path.join(args.output, stem)}{extra}", flush=True)
-    print(f"charphoto: {done} of {len(photos)} photo(s) done, {failed} failed in {time.perf_counter() - t_all:.1f} s",
-          flush=True)
+    counts = ", ".join(f"{n} {v}" for v, n in verdicts.items())
+    print(f"charphoto: {done} of {len(photos)} photo(s) done, {failed} failed in {time.perf_counter() - t_all:.1f} s; "
+          f"verdicts: {counts}", flush=True)
     return 0 if failed == 0 else 1
 
 
