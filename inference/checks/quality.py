@@ -39,7 +39,7 @@ from .garment import hip_bulge_check, leg_gap_checks
 from .pose import pose_checks
 from ...geometry.mesh import unique_edges
 from ...rigging.body.words import body_part, estimated_sentence, group_parts, parts_phrase
-from .tuning import (EDGE_PERCENTILE, FAR_M, LIMITS, LONG_EDGE_M, OWN_FAR_M, OWN_RATIO, OWN_SLACK_M,
+from .tuning import (ADVISORY, EDGE_PERCENTILE, FAR_M, LIMITS, LONG_EDGE_M, OWN_FAR_M, OWN_RATIO, OWN_SLACK_M,
                      SPIKE_ANY_M, SPIKE_FACTOR, SPIKE_M, STRETCH_MIN_M, STRETCH_RATIO, VISIBLE_MIN)
 
 VERDICTS = ("poor", "usable", "good")
@@ -127,6 +127,10 @@ def _pinhole(camera):
     return isinstance(camera, dict) and all(k in camera for k in ("focal_px", "width", "height"))
 
 
+def _beyond(value, kind, limit):
+    return value > limit if kind == "max" else value < limit
+
+
 def _grade(name, value):
     if value is None or name not in LIMITS:
         return None
@@ -188,7 +192,8 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
         limits = LIMITS.get(name, (None, None, None))
         checks[name] = {"value": value, "good": limits[1], "usable": limits[2], "grade": grade}
         numbers[name] = value
-        if grade in ("usable", "poor") and sentence:
+        advised = name in ADVISORY and value is not None and _beyond(value, *ADVISORY[name])
+        if (grade in ("usable", "poor") or advised) and sentence:
             checks[name]["warning"] = sentence
             warnings.append(sentence)
 

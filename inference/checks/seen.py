@@ -43,7 +43,9 @@ class PhotoView:
         self.tex_lab = _face_colours(faces, texture, loop_uvs, vertex_colors)
         self.photo_lab = None
         if photo is not None:
-            small = resample(np.asarray(photo, np.float32), self.H, self.W)[..., :3]
+            photo = np.asarray(photo)
+            step = max(1, int(photo.shape[0] / self.H / 2))  # a strided view first: a 24 MP photo is not read whole
+            small = resample(photo[::step, ::step, :3].astype(np.float32), self.H, self.W)
             self.photo_small = np.clip(small, 0.0, 1.0)
             self.photo_lab_img = srgb_to_lab(self.photo_small)
             self.photo_lab = nearest(self.photo_lab_img, centre_uv)[0]

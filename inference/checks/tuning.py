@@ -43,6 +43,32 @@ LIMITS = {
     "worst_landmark_pct": ("max", 6.0, 12.0),
     "fit_reproj_pct": ("max", 3.0, 6.0),
     "seen_pct": ("min", 20.0, 10.0),
+    # The checks of what a person sees that earned a vote: tools/calibrate_verdict.py on the rated photos of
+    # ../shared/photos (RATINGS.md), all photos' thresholds, each the middle of its best plateau; run on the first
+    # 14 photos of the contact sheet at i29 (the rest were still building when the session had to commit):
+    # leave-one-out agreement 11 of 14. Rerun the tool on a full sheet to refresh them.
+    "front_colour_de": ("max", 17.2, None),  # a seen part's texture this far (median Lab ΔE) from the photo: fix-up
+    "facing_deg": ("max", None, 77.4),       # turned further than this from the camera (side/back view): reject
+}
+# Checks that warn but do not vote: beyond this (direction, limit) their warning is given, the verdict is left to
+# LIMITS. Chosen by hand for what each is meant to catch; tools/calibrate_verdict.py found none of them to raise
+# held-out agreement on the rated photos (it may, on a fuller sheet: it is rerun on every check in CALIBRATED).
+ADVISORY = {
+    "back_colour_pct": ("max", 2.0),      # 2 % of the back in a colour the part's front never shows
+    "foreign_colour_pct": ("max", 1.0),   # 1 % of the surface in a colour the person never shows
+    "face_colour_de": ("max", 25.0),      # the face's texture a clearly different colour from the photo's face
+    "skin_hue_off_deg": ("max", 25.0),    # outside the 25–75° band skin of any tone falls in under white light
+    "legs_split_pct": ("max", 20.0),      # a fifth of the legs' length split where the photo joins them
+    "legs_joined_pct": ("max", 20.0),     # … or joined where the photo shows a gap
+    "hem_offset_pct": ("max", 8.0),       # the hem 8 % of the height (~14 cm) from the photo's
+    "hip_bulge": ("max", 1.15),           # the rest pose 15 % farther out round the hips than the photo pose
+    "limb_visibility": ("min", 0.7),      # BlazePose's own 0.5 "visible" with margin, averaged over 12 joints
+    "leg_extension": ("min", 0.75),       # both legs bent by more than ~80° at the knee: crouching or sitting
+    "torso_upright": ("min", 0.5),        # the torso more than 60° from upright: lying or bent double
+    "person_height_px": ("min", 300.0),   # under 300 px tall: BlazePose's 256 px crop is upscaled
+    "face_found": ("min", 0.5),           # 1 found, 0 not
+    "hand_face_dist": ("min", 0.5),  # a hand within half a shoulder width of the nose
+    "facing_deg": ("max", 60.0),          # a side view already leaves the front half guessed
 }
 # The limits were set against the contact sheets of the real photos in ../shared/photos (see the report of
 # issue 14): "good" passes issue 16's gates (0.5 % far vertices, 8 cm edges, 1.35× width) and shows no flaw one
@@ -54,7 +80,7 @@ SEEN_DEPTH_M = 0.03     # a front-facing face within this depth of the z-buffer 
 COLOUR_DE = 25.0        # Lab ΔE76 beyond which a back colour matches no seen colour of its part (~ a new hue)
 FOREIGN_DE = 25.0       # Lab ΔE76 beyond which a texture colour is nowhere on the person in the photo
 MIN_SEEN_FACES = 30     # a part needs this many seen faces to be its own colour reference
-PALETTE_SAMPLES = 4000  # even subsample of a palette (speed only: ~1 ms per 10 k queries)
+PALETTE_SAMPLES = 1500  # even subsample of a palette (speed; 4000 changed no value by more than 0.2)
 SKIN_HUE_DEG = 50.0     # the Lab hue of human skin of every tone under white light (≈ 40–60°)
 FACE_DISC = 0.6         # the face's skin sample: a disc of this × the eye–mouth distance round nose–mouth
 # garment checks (garment.py); by hand
