@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of the self-check (inference/quality.assess; target ≤ 0.3 s per character).
+"""Benchmark of the self-check (inference/quality.assess; target ≤ 0.5 s per character, photo checks included).
 
     .venv/bin/python tools/bench_quality.py [--photo PHOTO] [--repeat 7]
 
@@ -43,7 +43,8 @@ def main(argv=None):
 
     def run():
         return quality.assess(ch, mask=person.mask, landmarks2d=person.landmarks2d, visibility=person.visibility,
-                              fit_numbers=rec.numbers, estimated=person.estimated)
+                              fit_numbers=rec.numbers, estimated=person.estimated, photo=photo.rgb,
+                              world=person.world)
 
     q = run()  # warm-up (imports, the raster's first call)
     times = []
