@@ -45,8 +45,9 @@ LIMITS = {
     "seen_pct": ("min", 20.0, 10.0),
     # The checks of what a person sees that earned a vote: tools/calibrate_verdict.py on the rated photos of
     # ../shared/photos (RATINGS.md), all photos' thresholds, each the middle of its best plateau; run on the first
-    # 14 photos of the contact sheet at i29 (the rest were still building when the session had to commit):
-    # leave-one-out agreement 11 of 14. Rerun the tool on a full sheet to refresh them.
+    # 15 photos of the contact sheet at i29 (the rest were still building when the session had to commit):
+    # leave-one-out agreement 13 of 15, no reject called good, no keep called poor (on 14: 11 of 14, same
+    # limits within 0.2). Rerun the tool on a full sheet to refresh them.
     "front_colour_de": ("max", 17.2, None),  # a seen part's texture this far (median Lab ΔE) from the photo: fix-up
     "facing_deg": ("max", None, 77.4),       # turned further than this from the camera (side/back view): reject
 }
