@@ -5,7 +5,8 @@
 
 Builds the character of a photo once (default: the rendered fixture photo a_pose_average; the built-in path, no
 texture), then times ``assess`` on the character as the pipeline hands it over. Prints the vertex count, the best
-and median time, and the verdict.
+and median time, the best CPU time of the process (which other jobs on a shared machine do not inflate; run with
+OPENBLAS_NUM_THREADS=1 for one core's), and the verdict.
 """
 
 import argparse
@@ -47,13 +48,15 @@ def main(argv=None):
                               world=person.world)
 
     q = run()  # warm-up (imports, the raster's first call)
-    times = []
+    times, cpu = [], []
     for _ in range(args.repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         run()
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     print(f"{os.path.basename(path)}: {ch.n_verts} vertices, {len(ch.faces)} faces, {ch.n_joints} bones; "
-          f"self-check best {min(times):.3f} s, median {statistics.median(times):.3f} s; verdict {q['verdict']}")
+          f"self-check best {min(times):.3f} s, median {statistics.median(times):.3f} s (CPU best {min(cpu):.3f} s: "
+          f"on a shared machine the wall time waits for a core); verdict {q['verdict']}")
     return 0
 
 

@@ -8,22 +8,48 @@ Each check returns ``(name, value, sentence)`` rows for ``quality.assess`` to gr
 - ``foreign_colour_pct``: the share of the whole surface whose colour is nowhere in the person's pixels.
 - ``front_colour_de``: on the surface the photo shows, the texture against the photo at the same place (median
   ΔE of the worst body part): a shadow brightened into an orange arm, a stage light's tint removed unevenly.
-- ``face_colour_de``: the same on the face: a ghostly, smeared, much darker or greyer face than the photo's.
+- ``face_colour_de``: on the face's skin, the texture's median shift from the photo against the body's: a ghostly,
+  smeared, much darker or greyer face than the photo's.
 - ``skin_hue_off_deg``: how far the photo's face colour is from the hue of skin (Lab hue ~50°): coloured stage
   light tints the whole character, skin included.
 """
 
 import numpy as np
 
-from .tuning import (COLOUR_DE, FOREIGN_DE, MIN_SEEN_FACES, PALETTE_SAMPLES, SKIN_HUE_DEG, FACE_DISC)
+from .tuning import (COLOUR_DE, FOREIGN_DE, MIN_SEEN_FACES, PALETTE_MIN_SHARE, PALETTE_SAMPLES, SKIN_HUE_DEG,
+                     FACE_DISC)
 
 
-def _nearest_distance(ref, query):
+def _subsample(ref):
+    """An even subsample of a palette: its colours, not every pixel or face."""
+    if len(ref) > PALETTE_SAMPLES:
+        ref = ref[np.linspace(0, len(ref) - 1, PALETTE_SAMPLES).astype(np.int64)]
+    return ref
+
+
+def _k(n):
+    """How many palette entries must match a colour for it to count as shown: ``PALETTE_MIN_SHARE``, at least 3."""
+    return int(min(n, max(3, np.ceil(PALETTE_MIN_SHARE * n))))
+
+
+def _off_palettes(refs, query, which, limit):
+    """Per query colour: True when fewer than ``_k`` entries of its palette ``refs[which]`` lie within ``limit`` ΔE
+    of it, so one stray entry (a face seen at a grazing angle on the silhouette's edge, a few pixels of background
+    in the mask) does not make a colour "shown". All palettes in one k-d tree: each gets its own far-off fourth
+    coordinate, and the search is bounded by ``limit``, so a neighbour from another palette is never found."""
     from scipy.spatial import cKDTree
 
-    if len(ref) > PALETTE_SAMPLES:  # an even subsample: the palette, not every pixel
-        ref = ref[np.linspace(0, len(ref) - 1, PALETTE_SAMPLES).astype(np.int64)]
-    return cKDTree(ref).query(query)[0]
+    refs = [_subsample(r) for r in refs]
+    ks = np.array([_k(len(r)) for r in refs])
+    sep = 4.0 * limit + 1000.0
+    tree = cKDTree(np.vstack([np.column_stack([r, np.full(len(r), i * sep)]) for i, r in enumerate(refs)]))
+    # colours within a unit of ΔE are one colour (the limit is tens of units): each is looked up once
+    g = np.round(query).astype(np.int64) + 256
+    key = ((np.asarray(which, np.int64) * 512 + g[:, 0]) * 512 + g[:, 1]) * 512 + g[:, 2]
+    key, first, back = np.unique(key, return_index=True, return_inverse=True)
+    q = np.column_stack([np.round(query[first]), np.asarray(which)[first] * sep])
+    d = tree.query(q, k=int(ks.max()), distance_upper_bound=limit)[0].reshape(len(q), -1)
+    return ~np.isfinite(d[np.arange(len(q)), ks[np.asarray(which)[first]] - 1])[back.ravel()]
 
 
 def _share(area, bad, among):
@@ -31,20 +57,25 @@ def _share(area, bad, among):
     return 100.0 * float(area[bad & among].sum()) / total if total > 0 else 0.0
 
 
-def texture_checks(view, phrase):
-    """Rows for the texture checks; ``phrase(parts_array)`` names the parts most affected."""
+def texture_checks(view, phrase, landmarks2d=None, visibility=None):
+    """Rows for the texture checks; ``phrase(parts_array)`` names the parts most affected. The face's colour is
+    measured on the face's skin (the disc of ``face_disc``), not the whole head: hair is not face."""
     rows = []
     lab, part, seen, area = view.tex_lab, view.fpart, view.seen, view.area
     if lab is None or not seen.any():
         return rows
     unseen = ~seen
+    # each part's own seen colours are its palette; a part the photo shows too little of takes the whole front's
+    names, pidx = np.unique(part, return_inverse=True)
+    n_seen = np.bincount(pidx[seen], minlength=len(names))
+    refs = [lab[seen]] + [lab[seen & (pidx == i)] if n_seen[i] >= MIN_SEEN_FACES else np.zeros((0, 3))
+                          for i in range(len(names))]
+    which = np.where(n_seen[pidx] >= MIN_SEEN_FACES, pidx + 1, 0)[unseen]
+    means = np.array([r.mean(axis=0) if len(r) else np.full(3, np.inf) for r in refs])
+    # a fill may average a part's colours (stripes): that mean is fine too
+    far_from_mean = np.linalg.norm(lab[unseen] - means[which], axis=1) > COLOUR_DE
     off = np.zeros(len(lab), bool)
-    for p in np.unique(part[unseen]):
-        u = unseen & (part == p)
-        s = seen & (part == p)
-        ref = lab[s] if s.sum() >= MIN_SEEN_FACES else lab[seen]
-        ref = np.vstack([ref, ref.mean(axis=0)])  # a fill may average a part's colours (stripes): that is fine
-        off[u] = _nearest_distance(ref, lab[u]) > COLOUR_DE
+    off[unseen] = far_from_mean & _off_palettes(refs, lab[unseen], which, COLOUR_DE)
     pct = _share(area, off, unseen)
     rows.append(("back_colour_pct", round(pct, 2),
                  f"Texture: {pct:.0f}% of the back and sides, most on {phrase(part[off])}, is a colour the photo "
@@ -52,7 +83,7 @@ def texture_checks(view, phrase):
                  "over it, or use a photo where the person stands clear of objects."))
     if view.photo_lab is not None and view.mask is not None and view.mask.any():
         palette = view.photo_lab_img[view.mask]
-        foreign = _nearest_distance(palette, lab) > FOREIGN_DE
+        foreign = _off_palettes([palette], lab, np.zeros(len(lab), np.int64), FOREIGN_DE)
         fpct = _share(area, foreign, np.ones(len(lab), bool))
         rows.append(("foreign_colour_pct", round(fpct, 2),
                      f"Texture: {fpct:.1f}% of the surface, most on {phrase(part[foreign])}, is a colour found "
@@ -60,40 +91,57 @@ def texture_checks(view, phrase):
         inside = seen & view.mask_at_faces
         de = np.linalg.norm(lab - view.photo_lab, axis=1)
         worst, worst_part = 0.0, None
-        for p in np.unique(part[inside]):
-            sel = inside & (part == p)
-            if p == "head" or sel.sum() < MIN_SEEN_FACES:
+        n_in = np.bincount(pidx[inside], minlength=len(names))
+        for i in np.flatnonzero(n_in >= MIN_SEEN_FACES):
+            if names[i] == "head":
                 continue
-            m = float(np.median(de[sel]))
+            m = float(np.median(de[inside & (pidx == i)]))
             if m > worst:
-                worst, worst_part = m, p
+                worst, worst_part = m, names[i]
         if worst_part is not None:
             rows.append(("front_colour_de", round(worst, 2),
                          f"Texture: the {worst_part} differs in colour from the photo (median ΔE {worst:.0f}): a "
                          "shadow or light was corrected unevenly. Try a photo in even light, or repaint that part."))
-        head = inside & (part == "head")
+        disc = face_disc(view, landmarks2d, visibility)
+        head = np.zeros(len(lab), bool)
+        if disc is not None:
+            centre, r = disc
+            head = inside & (part == "head") & (((view.centre_uv - centre) ** 2).sum(axis=1) <= r * r)
         if head.sum() >= MIN_SEEN_FACES:
-            fde = float(np.median(de[head]))
-            dl = float(np.median(lab[head, 0] - view.photo_lab[head, 0]))
-            how = "darker" if dl < 0 else "paler"
+            # the face's systematic shift from the photo (median of texture − photo) against the body's: a colour
+            # correction applied to the whole character cancels, a face corrected apart from it does not
+            diff = lab - view.photo_lab
+            body = inside & (part != "head")
+            shift = np.median(diff[head], axis=0) - (np.median(diff[body], axis=0) if body.sum() >= MIN_SEEN_FACES
+                                                      else 0.0)
+            fde = float(np.linalg.norm(shift))
+            how = "darker" if shift[0] < 0 else "paler"
             rows.append(("face_colour_de", round(fde, 2),
-                         f"Face: the face's texture is {how} and off in colour against the photo (median ΔE "
-                         f"{fde:.0f}): ghostly, smeared or shadowed. Use a photo with the face lit evenly and "
-                         "unhidden, or repaint the face."))
+                         f"Face: the face's texture is {how} and off in colour against the photo, unlike the rest "
+                         f"of the body (ΔE {fde:.0f}): ghostly, smeared or shadowed. Use a photo with the face lit "
+                         "evenly and unhidden, or repaint the face."))
     return rows
+
+
+def face_disc(view, landmarks2d, visibility):
+    """(centre, radius) in raster pixels of the face's skin: a disc between the nose and the mouth; None when the
+    photo does not show the face."""
+    if landmarks2d is None:
+        return None
+    vis = np.ones(33) if visibility is None else np.asarray(visibility, dtype=np.float64)
+    if vis[0] < 0.5 or min(vis[9], vis[10]) < 0.5:
+        return None
+    lm = view.to_raster(landmarks2d)
+    eyes, mouth = 0.5 * (lm[2] + lm[5]), 0.5 * (lm[9] + lm[10])
+    return 0.5 * (lm[0] + mouth), max(FACE_DISC * float(np.linalg.norm(eyes - mouth)), 1.0)
 
 
 def skin_hue_check(view, landmarks2d, visibility):
     """The photo's skin hue on the face (a disc between the nose and the mouth): None when the face is not seen."""
-    if view.photo_lab is None or landmarks2d is None:
+    disc = None if view.photo_lab is None else face_disc(view, landmarks2d, visibility)
+    if disc is None:
         return []
-    vis = np.ones(33) if visibility is None else np.asarray(visibility, dtype=np.float64)
-    if vis[0] < 0.5 or min(vis[9], vis[10]) < 0.5:
-        return []
-    lm = view.to_raster(landmarks2d)
-    eyes, mouth = 0.5 * (lm[2] + lm[5]), 0.5 * (lm[9] + lm[10])
-    centre = 0.5 * (lm[0] + mouth)
-    r = max(FACE_DISC * float(np.linalg.norm(eyes - mouth)), 1.0)
+    centre, r = disc
     yy, xx = np.mgrid[0:view.H, 0:view.W]
     disc = (xx + 0.5 - centre[0]) ** 2 + (yy + 0.5 - centre[1]) ** 2 <= r * r
     if view.mask is not None:

@@ -7,9 +7,9 @@ Rows ``(name, value, sentence)`` for ``quality.assess`` to grade:
   (a dress made into shorts), or the reverse (trousers joined into a skirt).
 - ``hem_offset_pct``: where the photo's outline first opens between the legs (a skirt's or coat's hem, or the
   crotch) against where the character's does, in % of the person's height.
-- ``hip_bulge``: the rest-pose garment round the hips and thighs against the same garment in the photo pose
-  (95th percentile of the distance to the bones, rest over photo): un-posing a hanging coat or skirt blows it
-  out into a balloon that the photo never showed.
+- ``hip_bulge``: the rest-pose garment round the hips and thighs against the skeleton (95th percentile of the
+  distance to the bones over the width between the hip joints): un-posing a hanging coat or skirt blows it out
+  into a balloon round the hips.
 """
 
 import numpy as np
@@ -83,16 +83,16 @@ def leg_gap_checks(view, landmarks2d, visibility, height_px):
     ]
 
 
-def hip_bulge_check(rest_dist, posed_dist, vpart):
-    """Rest-pose distance to the bones against the photo pose's, on the hips and thighs."""
-    if posed_dist is None:
+def hip_bulge_check(rest_dist, vpart, hip_width):
+    """How far the rest-pose hips and thighs stand out from their bones (95th percentile), over the width between
+    the hip joints: a body or trousers stay within about half to four fifths of it; a coat or skirt un-posed
+    from a hanging garment balloons out to the whole width and more."""
+    if not hip_width or hip_width <= 0:
         return []
     sel = np.isin(vpart, ["hips", "left thigh", "right thigh"])
     if sel.sum() < 20:
         return []
-    r = float(np.percentile(rest_dist[sel], 95))
-    p = float(np.percentile(posed_dist[sel], 95))
-    ratio = r / max(p, 1e-6)
+    ratio = float(np.percentile(rest_dist[sel], 95)) / hip_width
     return [("hip_bulge", round(ratio, 3),
-             f"Garment: round the hips and thighs the rest pose stands {ratio:.2f}× as far out from the body as the "
-             "photo shows: the coat or skirt was made to hang and balloons out; check its shape and length.")]
+             f"Garment: round the hips and thighs the rest pose stands out {ratio:.2f}× the hips' width from the "
+             "bones: the coat or skirt was made to hang and balloons out; check its shape and length.")]

@@ -184,7 +184,7 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     part_of_joint = np.array([body_part(n) for n in names])
     heads, tails, bones = bone_segments(character)
     posed = photo_pose_verts(character)
-    vpart, posed_dist = _vertex_parts(character, posed, heads, tails, bones, part_of_joint)
+    vpart, _ = _vertex_parts(character, posed, heads, tails, bones, part_of_joint)
     numbers, checks, warnings = {}, {}, []
 
     def record(name, value, sentence=None):
@@ -282,10 +282,10 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
             record("silhouette_iou", round(iou, 4),
                    f"Silhouette: the character covers the person's outline poorly (IoU {iou:.2f}), most around "
                    f"{parts_phrase(parts)}.")
-        for row in (texture_checks(view, phrase) + skin_hue_check(view, landmarks2d, visibility)
+        for row in (texture_checks(view, phrase, landmarks2d, visibility) + skin_hue_check(view, landmarks2d, visibility)
                     + leg_gap_checks(view, landmarks2d, visibility, height_px)):
             record(*row)
-    for row in hip_bulge_check(dist, posed_dist, vpart):
+    for row in hip_bulge_check(dist, vpart, _hip_width(character, names)):
         record(*row)
     for row in pose_checks(landmarks2d, visibility, world, fit_numbers, height_px):
         record(*row)
@@ -325,6 +325,16 @@ def assess(character, mask=None, landmarks2d=None, visibility=None, fit_numbers=
     numbers["estimated_parts"] = estimated
     failed = [n for n, c in checks.items() if c["grade"] == "poor"]
     return {"verdict": verdict, "numbers": numbers, "checks": checks, "warnings": warnings, "poor_checks": failed}
+
+
+def _hip_width(character, names):
+    """Distance between the rest pose's hip joints (the thigh bones' heads), or None."""
+    index = {n: i for i, n in enumerate(names)}
+    ids = [next((index[c] for c in _LANDMARK_JOINTS[lm] if c in index), None) for lm in (23, 24)]
+    if None in ids:
+        return None
+    j = np.asarray(character.rest_joints, dtype=np.float64)
+    return float(np.linalg.norm(j[ids[0]] - j[ids[1]]))
 
 
 def _phrase(parts):

@@ -32,7 +32,7 @@ class PhotoView:
                                                else downscale_mask(np.asarray(mask, bool), self.H, self.W))
         self.fpart = fpart
         tri = posed[faces]
-        centre_uv = self.uv[faces].mean(axis=1)
+        centre_uv = self.centre_uv = self.uv[faces].mean(axis=1)
         centre_z = z[faces].mean(axis=1)
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         front = np.einsum("fc,fc->f", n, _camera_centre(camera) - tri.mean(axis=1)) > 0  # faces the camera
@@ -44,7 +44,7 @@ class PhotoView:
         self.photo_lab = None
         if photo is not None:
             photo = np.asarray(photo)
-            step = max(1, int(photo.shape[0] / self.H / 2))  # a strided view first: a 24 MP photo is not read whole
+            step = max(1, int(photo.shape[0] / self.H))  # a strided view first, no smaller than the raster: a 24 MP photo is not read whole
             small = resample(photo[::step, ::step, :3].astype(np.float32), self.H, self.W)
             self.photo_small = np.clip(small, 0.0, 1.0)
             self.photo_lab_img = srgb_to_lab(self.photo_small)

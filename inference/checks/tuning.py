@@ -57,12 +57,16 @@ LIMITS = {
 ADVISORY = {
     "back_colour_pct": ("max", 2.0),      # 2 % of the back in a colour the part's front never shows
     "foreign_colour_pct": ("max", 1.0),   # 1 % of the surface in a colour the person never shows
-    "face_colour_de": ("max", 25.0),      # the face's texture a clearly different colour from the photo's face
+    # the face's colour shift from the photo, less the body's (ΔE); by hand between the rated keeps (3–14 at i29)
+    # and a face 40 % darker and greyer (the test's, 23); the hair painted over a forehead (icon_028009) shifts 63
+    "face_colour_de": ("max", 18.0),
     "skin_hue_off_deg": ("max", 25.0),    # outside the 25–75° band skin of any tone falls in under white light
     "legs_split_pct": ("max", 20.0),      # a fifth of the legs' length split where the photo joins them
     "legs_joined_pct": ("max", 20.0),     # … or joined where the photo shows a gap
     "hem_offset_pct": ("max", 8.0),       # the hem 8 % of the height (~14 cm) from the photo's
-    "hip_bulge": ("max", 1.15),           # the rest pose 15 % farther out round the hips than the photo pose
+    # hips/thighs' p95 distance to the bones over the hip joints' width; by hand between the rated keeps (0.44–0.79
+    # at i29), the slim-skirt fixture (0.91) and the balloons seen (a coat 1.00, a robe 1.16)
+    "hip_bulge": ("max", 0.95),
     "limb_visibility": ("min", 0.7),      # BlazePose's own 0.5 "visible" with margin, averaged over 12 joints
     "leg_extension": ("min", 0.75),       # both legs bent by more than ~80° at the knee: crouching or sitting
     "torso_upright": ("min", 0.5),        # the torso more than 60° from upright: lying or bent double
@@ -81,7 +85,8 @@ SEEN_DEPTH_M = 0.03     # a front-facing face within this depth of the z-buffer 
 COLOUR_DE = 25.0        # Lab ΔE76 beyond which a back colour matches no seen colour of its part (~ a new hue)
 FOREIGN_DE = 25.0       # Lab ΔE76 beyond which a texture colour is nowhere on the person in the photo
 MIN_SEEN_FACES = 30     # a part needs this many seen faces to be its own colour reference
-PALETTE_SAMPLES = 1500  # even subsample of a palette (speed; 4000 changed no value by more than 0.2)
+PALETTE_MIN_SHARE = 0.01  # a colour is in a palette when 1 % of it (≥ 3 entries) matches: one stray face is not
+PALETTE_SAMPLES = 600   # even subsample of a palette (speed; 1500 changed no value on 5 real photos by 0.01)
 SKIN_HUE_DEG = 50.0     # the Lab hue of human skin of every tone under white light (≈ 40–60°)
 FACE_DISC = 0.6         # the face's skin sample: a disc of this × the eye–mouth distance round nose–mouth
 # garment checks (garment.py); by hand

@@ -84,7 +84,7 @@ def test_true_colours_pass_every_check(built):
         q = _assess(ch, person, numbers, rgb)
         for check in ("back_colour_pct", "foreign_colour_pct", "front_colour_de", "face_colour_de",
                       "skin_hue_off_deg", "hip_bulge", "limb_visibility", "facing_deg", "leg_extension",
-                      "torso_upright", "hand_face_dist", "legs_split_pct", "legs_joined_pct"):
+                      "torso_upright", "hand_face_dist", "legs_split_pct", "legs_joined_pct", "hem_offset_pct"):
             if check in q["checks"]:
                 assert _grade(q, check) == "good", (name, check, q["checks"][check])
         assert "back_colour_pct" in q["checks"] and "front_colour_de" in q["checks"] and "facing_deg" in q["checks"]
@@ -191,3 +191,41 @@ def test_face_checks(built):
     lm[[15, 17, 19, 21]] = lm[0] + (3.0, 6.0)
     q = _assess(ch, person, numbers, rgb, landmarks2d=lm)
     assert _grade(q, "hand_face_dist") != "good" and "left hand" in q["checks"]["hand_face_dist"]["warning"]
+
+
+def _leg_line_x(lm, leg, y):
+    """x of a leg's hip→knee→ankle polyline (BlazePose ids ``leg``) at row ``y``."""
+    for a, b in zip(leg, leg[1:]):
+        if min(lm[a, 1], lm[b, 1]) <= y <= max(lm[a, 1], lm[b, 1]):
+            return lm[a, 0] + (y - lm[a, 1]) / (lm[b, 1] - lm[a, 1]) * (lm[b, 0] - lm[a, 0])
+    return None
+
+
+def test_trousers_in_the_photo_the_character_joins_the_legs(built):
+    """The reverse of a dress made into shorts: the photo's outline shows a gap between the legs from the hips down
+    (the middle 40 % between the legs' centre lines carved out of the truth mask) where the character's slim skirt
+    joins them; the hem (where the legs part) is then far from the photo's."""
+    ch, person, numbers, rgb, _ = built["walking_slim_skirt"]
+    lm = np.asarray(person.landmarks2d, dtype=np.float64)
+    m = np.array(person.mask)
+    for r in range(int(max(lm[23, 1], lm[24, 1])), int(min(lm[27, 1], lm[28, 1]))):
+        xs = [_leg_line_x(lm, leg, r + 0.5) for leg in ((23, 25, 27), (24, 26, 28))]
+        if None not in xs:
+            lo, hi = sorted(xs)
+            m[r, int(lo + 0.3 * (hi - lo)):int(np.ceil(hi - 0.3 * (hi - lo)))] = False
+    q = _assess(ch, person, numbers, rgb, mask=m)
+    assert _grade(q, "legs_joined_pct") != "good", q["checks"]["legs_joined_pct"]
+    assert "trousers were made into a skirt" in q["checks"]["legs_joined_pct"]["warning"]
+    assert _grade(q, "hem_offset_pct") != "good", q["checks"]["hem_offset_pct"]
+    truth = _assess(ch, person, numbers, rgb)
+    assert _grade(truth, "legs_joined_pct") == "good" and _grade(truth, "hem_offset_pct") == "good"
+
+
+def test_a_person_lying_down(built):
+    """The world landmarks turned 90° about the left–right axis: the torso lies flat."""
+    ch, person, numbers, rgb, _ = built["a_pose_average"]
+    w = np.array(person.world, dtype=np.float64)
+    lying = np.stack([w[:, 0], -w[:, 2], w[:, 1]], axis=1)
+    q = _assess(ch, person, numbers, rgb, world=lying)
+    assert _grade(q, "torso_upright") != "good", q["checks"]["torso_upright"]
+    assert _grade(_assess(ch, person, numbers, rgb), "torso_upright") == "good"
