@@ -2,7 +2,7 @@
 """Choose the self-check's verdict thresholds against people's ratings, and say how well they hold on photos left out.
 
     .venv/bin/python tools/calibrate_verdict.py OUT [--ratings ../shared/photos/RATINGS.md] [--override MINE.md]
-                                               [--folds loo|K] [--penalty 3]
+                                               [--folds loo|K] [--penalty 3] [--checks NAME ...]
 
 ``OUT`` is a contact sheet's folder (``tools/contact_sheet.py``): ``OUT/results/<stem>/report.json``. A rating is
 keep, fix-up or reject (RATINGS.md's table: photo, …, rating, …); ``--override`` is a table of the same form whose
@@ -11,10 +11,10 @@ reject ↔ poor.
 
 The rule is the self-check's own: the verdict is the worst grade of its checks. The geometric checks keep their
 limits (``tuning.LIMITS``); each check named in ``CALIBRATED`` gets two thresholds, one below which (or above,
-for a "min" check) it grades ``usable`` and one for ``poor``, either of which may be off. They are chosen by
-coordinate ascent on agreement minus ``penalty`` × (rejects called good + keeps called poor), among the midpoints
-between the photos' values; of equally good thresholds the middle one is taken (the widest margin), and "off"
-wins a tie (fewer checks). Cross-validation: every fold's thresholds are chosen without its held-out photos, and
+for a "min" check) it grades ``usable`` and one for ``poor``, either of which may be off. They are chosen
+best-first (each step the one change that raises the score most) on agreement minus ``penalty`` × (rejects
+called good + keeps called poor), among the midpoints between the photos' values; of equally good thresholds the
+middle one is taken (the widest margin), and "off" wins a tie (fewer checks). Cross-validation: every fold's thresholds are chosen without its held-out photos, and
 only the held-out verdicts are counted. Last, the thresholds chosen on all photos are printed for
 ``inference/checks/tuning.py``.
 """
@@ -102,31 +102,43 @@ def score(rows, th, penalty):
     return s
 
 
-def fit(rows, penalty, passes=4):
+def _best_threshold(rows, th, k, level, penalty):
+    """(score, threshold) of the best threshold for check ``k`` at ``level`` (1 = usable, 0 = poor), the others
+    fixed: the middle of the best run of candidates, or None (off) when off is among the best."""
+    vals = sorted({r["x"][k] for r in rows if r["x"][k] is not None})
+    cands = [None] + [0.5 * (a + b) for a, b in zip(vals, vals[1:])]
+    scored = []
+    for c in cands:
+        trial = {kk: list(v) for kk, v in th.items()}
+        trial[k][level] = c
+        if c is not None and trial[k][1 - level] is not None:  # poor beyond usable
+            u, p = trial[k]
+            if (CALIBRATED[k] == "max" and p < u) or (CALIBRATED[k] == "min" and p > u):
+                continue
+        scored.append((score(rows, trial, penalty), c))
+    top = max(s for s, _ in scored)
+    ties = [c for s, c in scored if s == top]
+    return top, (None if None in ties else ties[len(ties) // 2])
+
+
+def fit(rows, penalty, steps=12):
+    """Best-first: each step makes the one threshold change (of any check, either level) that raises the score
+    most, until none does. A fixed order of checks would let the first check fit the noise before a better one
+    is tried."""
     th = {k: [None, None] for k in CALIBRATED}
     best = score(rows, th, penalty)
-    for _ in range(passes):
-        changed = False
+    for _ in range(steps):
+        moves = []
         for k in CALIBRATED:
-            vals = sorted({r["x"][k] for r in rows if r["x"][k] is not None})
-            cands = [None] + [0.5 * (a + b) for a, b in zip(vals, vals[1:])]
-            for level in (1, 0):  # poor first: the strongest claim
-                scored = []
-                for c in cands:
-                    trial = {kk: list(v) for kk, v in th.items()}
-                    trial[k][level] = c
-                    if c is not None and trial[k][1 - level] is not None:  # poor beyond usable
-                        u, p = trial[k]
-                        if (CALIBRATED[k] == "max" and p < u) or (CALIBRATED[k] == "min" and p > u):
-                            continue
-                    scored.append((score(rows, trial, penalty), c))
-                top = max(s for s, _ in scored)
-                ties = [c for s, c in scored if s == top]
-                pick = None if None in ties else ties[len(ties) // 2]
-                if top > best or (top == best and pick != th[k][level] and pick is None):
-                    best, th[k][level], changed = top, pick, True
-        if not changed:
+            for level in (1, 0):
+                top, pick = _best_threshold(rows, th, k, level, penalty)
+                if top > best and pick != th[k][level]:
+                    moves.append((top, k, level, pick))
+        if not moves:
             break
+        top = max(m[0] for m in moves)
+        _, k, level, pick = next(m for m in moves if m[0] == top)  # ties: the first check in CALIBRATED
+        best, th[k][level] = top, pick
     return th
 
 
@@ -137,7 +149,12 @@ def main(argv=None):
     ap.add_argument("--override")
     ap.add_argument("--folds", default="loo")
     ap.add_argument("--penalty", type=float, default=3.0)
+    ap.add_argument("--checks", nargs="+", choices=sorted(CALIBRATED),
+                    help="calibrate only these checks (the others keep no vote); default: all of CALIBRATED")
     args = ap.parse_args(argv)
+    if args.checks:  # fewer candidates, less room to fit the noise of a few dozen ratings
+        for k in set(CALIBRATED) - set(args.checks):
+            del CALIBRATED[k]
     ratings = read_ratings(args.ratings)
     if args.override:
         ratings.update(read_ratings(args.override))

@@ -43,13 +43,13 @@ LIMITS = {
     "worst_landmark_pct": ("max", 6.0, 12.0),
     "fit_reproj_pct": ("max", 3.0, 6.0),
     "seen_pct": ("min", 20.0, 10.0),
-    # The checks of what a person sees that earned a vote: tools/calibrate_verdict.py on the rated photos of
-    # ../shared/photos (RATINGS.md), all photos' thresholds, each the middle of its best plateau; run on the first
-    # 15 photos of the contact sheet at i29 (the rest were still building when the session had to commit):
-    # leave-one-out agreement 13 of 15, no reject called good, no keep called poor (on 14: 11 of 14, same
-    # limits within 0.2). Rerun the tool on a full sheet to refresh them.
-    "front_colour_de": ("max", 17.2, None),  # a seen part's texture this far (median Lab ΔE) from the photo: fix-up
-    "facing_deg": ("max", None, 77.4),       # turned further than this from the camera (side/back view): reject
+    # The checks of what a person sees that earned a vote: tools/calibrate_verdict.py (best-first, penalty 3, all 15
+    # candidate checks) on all 34 photos of ../shared/photos rebuilt at i29, rated by RATINGS.md with the two rows
+    # of tools/ratings_i29.md that differ (sith_011 fix-up, tfjs_frisbee reject), features recomputed by this
+    # code; the thresholds chosen on all 34, rounded. Held out: leave-one-out 28 of 34 (82 %), 5-fold 28 of 34;
+    # no reject called good, no keep called poor (short of the 85 % aim).
+    "front_colour_de": ("max", 13.9, None),  # a seen part's texture this far (median Lab ΔE) from the photo: fix-up
+    "facing_deg": ("max", None, 66.0),       # turned further than this from the camera (side/back view): reject
 }
 # Checks that warn but do not vote: beyond this (direction, limit) their warning is given, the verdict is left to
 # LIMITS. Chosen by hand for what each is meant to catch; tools/calibrate_verdict.py found none of them to raise
@@ -57,8 +57,8 @@ LIMITS = {
 ADVISORY = {
     "back_colour_pct": ("max", 2.0),      # 2 % of the back in a colour the part's front never shows
     "foreign_colour_pct": ("max", 1.0),   # 1 % of the surface in a colour the person never shows
-    # the face's colour shift from the photo, less the body's (ΔE); by hand between the rated keeps (3–14 at i29)
-    # and a face 40 % darker and greyer (the test's, 23); the hair painted over a forehead (icon_028009) shifts 63
+    # the face's colour shift from the photo, less the body's (ΔE); by hand between the rated keeps (0.7–13.5 at
+    # i29, but sith_010 25) and a face 40 % darker and greyer (the test's, 23); icon_028009's hair-capped face: 63
     "face_colour_de": ("max", 18.0),
     "skin_hue_off_deg": ("max", 25.0),    # outside the 25–75° band skin of any tone falls in under white light
     "legs_split_pct": ("max", 20.0),      # a fifth of the legs' length split where the photo joins them
