@@ -20,17 +20,20 @@ only the held-out verdicts are counted. Last, the thresholds chosen on all photo
 """
 
 import argparse
+import itertools
 import json
 import os
 import re
 import sys
+
+import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VERDICTS = ("poor", "usable", "good")
 RATING_VERDICT = {"keep": "good", "fix-up": "usable", "reject": "poor"}
 # check → direction: "max" (a value above the threshold is worse) or "min" (below is worse)
 CALIBRATED = {
-    "back_colour_pct": "max", "foreign_colour_pct": "max", "front_colour_de": "max", "face_colour_de": "max",
+    "back_colour_pct": "max", "back_excess_pct": "max", "foreign_colour_pct": "max", "front_colour_de": "max", "face_colour_de": "max",
     "skin_hue_off_deg": "max", "legs_split_pct": "max", "legs_joined_pct": "max", "hem_offset_pct": "max",
     "hip_bulge": "max", "limb_visibility": "min", "facing_deg": "max", "leg_extension": "min",
     "person_height_px": "min", "face_found": "min", "hand_face_dist": "min",
@@ -102,43 +105,64 @@ def score(rows, th, penalty):
     return s
 
 
-def _best_threshold(rows, th, k, level, penalty):
-    """(score, threshold) of the best threshold for check ``k`` at ``level`` (1 = usable, 0 = poor), the others
-    fixed: the middle of the best run of candidates, or None (off) when off is among the best."""
+# the checks that may grade poor: a view or a pose the body model cannot be rebuilt from (seen from the side or
+# behind, crouching or sitting) means starting again. Texture and garment flaws are repaired (fix-up), and a small
+# person or a face not found degrade a character that may still be kept (tfjs_pose, a keep, has both), so those
+# vote usable only
+POOR_CHECKS = ("facing_deg", "leg_extension")
+LEVEL_CODE = {"poor": 0, "usable": 1, "good": 2}
+
+
+def _options(rows, k, level):
+    """[(threshold, grade code per row)] for check ``k`` at ``level`` (1 = usable, 0 = poor): off, then each
+    midpoint between the rows' values."""
     vals = sorted({r["x"][k] for r in rows if r["x"][k] is not None})
-    cands = [None] + [0.5 * (a + b) for a, b in zip(vals, vals[1:])]
-    scored = []
-    for c in cands:
-        trial = {kk: list(v) for kk, v in th.items()}
-        trial[k][level] = c
-        if c is not None and trial[k][1 - level] is not None:  # poor beyond usable
-            u, p = trial[k]
-            if (CALIBRATED[k] == "max" and p < u) or (CALIBRATED[k] == "min" and p > u):
-                continue
-        scored.append((score(rows, trial, penalty), c))
-    top = max(s for s, _ in scored)
-    ties = [c for s, c in scored if s == top]
-    return top, (None if None in ties else ties[len(ties) // 2])
+    out = [(None, np.full(len(rows), 2, np.int8))]
+    for t in (0.5 * (a + b) for a, b in zip(vals, vals[1:])):
+        lim = (t, None) if level == 1 else (None, t)
+        out.append((t, np.array([LEVEL_CODE[grade(r["x"][k], CALIBRATED[k], *lim)] for r in rows], np.int8)))
+    return out
 
 
-def fit(rows, penalty, steps=12):
-    """Best-first: each step makes the one threshold change (of any check, either level) that raises the score
-    most, until none does. A fixed order of checks would let the first check fit the noise before a better one
-    is tried."""
+def fit(rows, penalty, max_checks=2):
+    """Exhaustive: every set of up to ``max_checks`` checks voting usable, each at every candidate threshold,
+    with at most one of ``POOR_CHECKS`` voting poor, scored on ``rows``. Of equally good choices the one with
+    fewest checks is taken, then the middle one (the widest margin). A greedy order fits the first check to the
+    noise before a better pair is tried; with a few dozen ratings an exhaustive search over pairs is cheap."""
+    want = np.array([LEVEL_CODE[RATING_VERDICT[r["rating"]]] for r in rows], np.int8)
+    base = np.array([LEVEL_CODE[r["base"]] for r in rows], np.int8)
+    reject = np.array([r["rating"] == "reject" for r in rows])
+    keep = np.array([r["rating"] == "keep" for r in rows])
+    usable = {k: _options(rows, k, 1)[1:] for k in CALIBRATED}
+    sets, grades = [], []
+    for m in range(max_checks + 1):
+        for combo in itertools.combinations(CALIBRATED, m):
+            for picks in itertools.product(*(usable[k] for k in combo)):
+                g = np.full(len(rows), 2, np.int8)
+                for _, gg in picks:
+                    g = np.minimum(g, gg)
+                sets.append(tuple((k, t) for k, (t, _) in zip(combo, picks)))
+                grades.append(g)
+    U = np.minimum(np.array(grades), base)
+    poor = [(None, None, np.full(len(rows), 2, np.int8))] + [
+        (k, t, g) for k in POOR_CHECKS if k in CALIBRATED for t, g in _options(rows, k, 0)[1:]]
+    best, pick = None, []
+    for j, (_, _, g) in enumerate(poor):
+        P = np.minimum(U, g)
+        sc = (P == want).sum(axis=1) - penalty * (((P == 2) & reject) | ((P == 0) & keep)).sum(axis=1)
+        top = sc.max()
+        if best is None or top > best:
+            best, pick = top, []
+        if top == best:
+            pick += [(len(sets[i]) + (j > 0), i, j) for i in np.flatnonzero(sc == top)]
+    fewest = min(p[0] for p in pick)
+    pick = [p for p in pick if p[0] == fewest]
+    _, i, j = pick[len(pick) // 2]
     th = {k: [None, None] for k in CALIBRATED}
-    best = score(rows, th, penalty)
-    for _ in range(steps):
-        moves = []
-        for k in CALIBRATED:
-            for level in (1, 0):
-                top, pick = _best_threshold(rows, th, k, level, penalty)
-                if top > best and pick != th[k][level]:
-                    moves.append((top, k, level, pick))
-        if not moves:
-            break
-        top = max(m[0] for m in moves)
-        _, k, level, pick = next(m for m in moves if m[0] == top)  # ties: the first check in CALIBRATED
-        best, th[k][level] = top, pick
+    for k, t in sets[i]:
+        th[k][0] = t
+    if poor[j][0] is not None:
+        th[poor[j][0]][1] = poor[j][1]
     return th
 
 

@@ -5,6 +5,8 @@ Each check returns ``(name, value, sentence)`` rows for ``quality.assess`` to gr
 - ``back_colour_pct``: the share of the surface the photo does not show (the filled-in back and sides) whose
   colour matches nothing the photo shows on the same body part: bands and patches of another garment's colour, a
   shoe's colour on a shin, jeans blue on a shirt's hem.
+- ``back_excess_pct``: the share of the back and sides in a colour the part's back shows far more of than its
+  front: a trim's colour spread into a band, a patch of shadow, a held bag's colours on a coat's hem.
 - ``foreign_colour_pct``: the share of the whole surface whose colour is nowhere in the person's pixels.
 - ``front_colour_de``: on the surface the photo shows, the texture against the photo at the same place (median
   ΔE of the worst body part): a shadow brightened into an orange arm, a stage light's tint removed unevenly.
@@ -16,8 +18,8 @@ Each check returns ``(name, value, sentence)`` rows for ``quality.assess`` to gr
 
 import numpy as np
 
-from .tuning import (COLOUR_DE, FOREIGN_DE, MIN_SEEN_FACES, PALETTE_MIN_SHARE, PALETTE_SAMPLES, SKIN_HUE_DEG,
-                     FACE_DISC)
+from .tuning import (COLOUR_DE, EXCESS_DE, EXCESS_FLOOR, EXCESS_RATIO, FACE_DISC, FOREIGN_DE, MIN_SEEN_FACES,
+                     PALETTE_MIN_SHARE, PALETTE_SAMPLES, SKIN_HUE_DEG)
 
 
 def _subsample(ref):
@@ -57,6 +59,37 @@ def _share(area, bad, among):
     return 100.0 * float(area[bad & among].sum()) / total if total > 0 else 0.0
 
 
+def _back_excess(lab, pidx, names, seen, area):
+    """The share of the back and sides (area, %) whose colour the back of its part shows more than
+    ``EXCESS_RATIO`` times as often as the part's front (the share of each side's colours within ``EXCESS_DE``):
+    a back may lack a front-only print, but a band of trim colour, a patch of shadow or of a held bag fills more
+    of the back than the front ever showed. Lightness counts half (the back is shaded by the rest-pose light).
+    Returns (pct, the part with most of it)."""
+    from scipy.spatial import cKDTree
+
+    unseen = ~seen
+    scale = np.array([0.5, 1.0, 1.0])
+    bad_area = np.zeros(len(names))
+    total = 0.0
+    for i in range(len(names)):
+        f, b = seen & (pidx == i), np.flatnonzero(unseen & (pidx == i))
+        if f.sum() < MIN_SEEN_FACES or len(b) < MIN_SEEN_FACES:
+            continue
+        front = _subsample(lab[f] * scale)
+        b = _subsample(b)
+        back = lab[b] * scale
+        share_f = cKDTree(front).query_ball_point(back, EXCESS_DE, return_length=True) / len(front)
+        share_b = cKDTree(back).query_ball_point(back, EXCESS_DE, return_length=True) / len(back)
+        bad = share_b > EXCESS_RATIO * share_f + EXCESS_FLOOR
+        # the subsample stands for the part's whole back, in area
+        w = area[unseen & (pidx == i)].sum() / max(area[b].sum(), 1e-12)
+        bad_area[i] = w * area[b][bad].sum()
+        total += float(area[unseen & (pidx == i)].sum())
+    if total <= 0:
+        return 0.0, None
+    return 100.0 * float(bad_area.sum()) / total, names[int(np.argmax(bad_area))]
+
+
 def texture_checks(view, phrase, landmarks2d=None, visibility=None):
     """Rows for the texture checks; ``phrase(parts_array)`` names the parts most affected. The face's colour is
     measured on the face's skin (the disc of ``face_disc``), not the whole head: hair is not face."""
@@ -77,10 +110,15 @@ def texture_checks(view, phrase, landmarks2d=None, visibility=None):
     off = np.zeros(len(lab), bool)
     off[unseen] = far_from_mean & _off_palettes(refs, lab[unseen], which, COLOUR_DE)
     pct = _share(area, off, unseen)
+    xpct, xpart = _back_excess(lab, pidx, names, seen, area)
     rows.append(("back_colour_pct", round(pct, 2),
                  f"Texture: {pct:.0f}% of the back and sides, most on {phrase(part[off])}, is a colour the photo "
                  "shows nowhere on that part (bands or patches of another garment's or object's colour). Paint "
                  "over it, or use a photo where the person stands clear of objects."))
+    rows.append(("back_excess_pct", round(xpct, 2),
+                 f"Texture: {xpct:.0f}% of the back and sides, most on the {xpart}, is in a colour that part's "
+                 "front shows far less of (a band or patch the fill spread from a trim, a belt, a shadow or a held "
+                 "object). Paint over it, or use a photo where the person stands clear of objects."))
     if view.photo_lab is not None and view.mask is not None and view.mask.any():
         palette = view.photo_lab_img[view.mask]
         foreign = _off_palettes([palette], lab, np.zeros(len(lab), np.int64), FOREIGN_DE)

@@ -57,6 +57,10 @@ LIMITS = {
 ADVISORY = {
     "back_colour_pct": ("max", 2.0),      # 2 % of the back in a colour the part's front never shows
     "foreign_colour_pct": ("max", 1.0),   # 1 % of the surface in a colour the person never shows
+    # 12 % of the back in a colour its part's front shows less than half as often; by hand above the rated keeps
+    # at i29 (0–10 %) but one whose back patches were called minor (22 %), below the back bands and patches seen
+    # (a purple band 20 %, a brown block 16 %, a blue-grey patch 38 %)
+    "back_excess_pct": ("max", 12.0),
     # the face's colour shift from the photo, less the body's (ΔE); by hand between the rated keeps (0.7–13.5 at
     # i29, but sith_010 25) and a face 40 % darker and greyer (the test's, 23); icon_028009's hair-capped face: 63
     "face_colour_de": ("max", 18.0),
@@ -85,6 +89,12 @@ SEEN_DEPTH_M = 0.03     # a front-facing face within this depth of the z-buffer 
 COLOUR_DE = 25.0        # Lab ΔE76 beyond which a back colour matches no seen colour of its part (~ a new hue)
 FOREIGN_DE = 25.0       # Lab ΔE76 beyond which a texture colour is nowhere on the person in the photo
 MIN_SEEN_FACES = 30     # a part needs this many seen faces to be its own colour reference
+# back colour proportions (back_excess_pct); by hand, not tuned on the ratings: colours within 15 ΔE (lightness
+# at half weight) are one colour; the back may show a colour twice as often as the front (a front-only print
+# shifts the proportions of the rest by less), plus 2 % of the back for stray faces
+EXCESS_DE = 15.0
+EXCESS_RATIO = 2.0
+EXCESS_FLOOR = 0.02
 PALETTE_MIN_SHARE = 0.01  # a colour is in a palette when 1 % of it (≥ 3 entries) matches: one stray face is not
 PALETTE_SAMPLES = 600   # even subsample of a palette (speed; 1500 changed no value on 5 real photos by 0.01)
 SKIN_HUE_DEG = 50.0     # the Lab hue of human skin of every tone under white light (≈ 40–60°)
