@@ -82,7 +82,7 @@ def _back(ch):
 def test_true_colours_pass_every_check(built):
     for name, (ch, person, numbers, rgb, _) in built.items():
         q = _assess(ch, person, numbers, rgb)
-        for check in ("back_colour_pct", "foreign_colour_pct", "front_colour_de", "face_colour_de",
+        for check in ("back_colour_pct", "back_excess_pct", "foreign_colour_pct", "front_colour_de", "face_colour_de",
                       "skin_hue_off_deg", "hip_bulge", "limb_visibility", "facing_deg", "leg_extension",
                       "torso_upright", "hand_face_dist", "legs_split_pct", "legs_joined_pct", "hem_offset_pct"):
             if check in q["checks"]:
@@ -100,6 +100,24 @@ def test_a_band_of_another_colour_on_the_back(built):
     q = _assess(dataclasses.replace(ch, vertex_colors=col), person, numbers, rgb)
     assert _grade(q, "back_colour_pct") != "good" and "torso" in q["checks"]["back_colour_pct"]["warning"]
     assert _grade(q, "foreign_colour_pct") != "good"
+
+
+def test_a_band_of_a_trim_colour_on_the_back(built):
+    """A jersey's back band in its trim's colour: the colour is on the front, but on a few per cent of it, so the
+    palette check passes it and the proportions check flags it, naming the torso."""
+    ch, person, numbers, rgb, _ = built["a_pose_average"]
+    parts, back = _parts(ch), _back(ch)
+    col = np.array(ch.vertex_colors)
+    torso_front = np.flatnonzero((parts == "torso") & ~back)
+    far = np.linalg.norm(col[torso_front] - np.median(col[torso_front], axis=0), axis=1)
+    trim = col[torso_front[np.argmax(far)]].copy()  # the front's rarest colour, on one vertex of it
+    assert (np.linalg.norm(col[torso_front] - trim, axis=1) < 0.1).mean() < 0.05
+    y = np.asarray(ch.rest_verts)[:, 1]
+    band = back & (parts == "torso") & (np.abs(y - np.median(y[parts == "torso"])) < 0.18)  # most of the back
+    col[band] = trim
+    q = _assess(dataclasses.replace(ch, vertex_colors=col), person, numbers, rgb)
+    assert _grade(q, "back_excess_pct") != "good" and "torso" in q["checks"]["back_excess_pct"]["warning"]
+    assert _grade(q, "back_colour_pct") == "good"  # the colour is shown: only its amount gives the band away
 
 
 def test_an_orange_arm(built):
