@@ -73,7 +73,8 @@ def _back_excess(lab, pidx, names, seen, area):
     total = 0.0
     for i in range(len(names)):
         f, b = seen & (pidx == i), np.flatnonzero(unseen & (pidx == i))
-        if f.sum() < MIN_SEEN_FACES or len(b) < MIN_SEEN_FACES:
+        # the back of the head is hair, which the face shows little of
+        if names[i] == "head" or f.sum() < MIN_SEEN_FACES or len(b) < MIN_SEEN_FACES:
             continue
         front = _subsample(lab[f] * scale)
         b = _subsample(b)

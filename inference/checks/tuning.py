@@ -57,10 +57,10 @@ LIMITS = {
 ADVISORY = {
     "back_colour_pct": ("max", 2.0),      # 2 % of the back in a colour the part's front never shows
     "foreign_colour_pct": ("max", 1.0),   # 1 % of the surface in a colour the person never shows
-    # 12 % of the back in a colour its part's front shows less than half as often; by hand above the rated keeps
-    # at i29 (0–10 %) but one whose back patches were called minor (22 %), below the back bands and patches seen
-    # (a purple band 20 %, a brown block 16 %, a blue-grey patch 38 %)
-    "back_excess_pct": ("max", 12.0),
+    # 8 % of the back (the head's hair aside) in a colour its part's front shows less than half as often; by hand
+    # between the rated keeps at i29 (0–3 %, and 9.5 % for one whose back patches were called minor) and the back
+    # bands and patches seen (a brown block 9 %, a maroon band 10 %, a purple band 11 %, a blue-grey patch 34 %)
+    "back_excess_pct": ("max", 8.0),
     # the face's colour shift from the photo, less the body's (ΔE); by hand between the rated keeps (0.7–13.5 at
     # i29, but sith_010 25) and a face 40 % darker and greyer (the test's, 23); icon_028009's hair-capped face: 63
     "face_colour_de": ("max", 18.0),
