@@ -15,7 +15,9 @@ DECIMATE_AGGRESSIVENESS = 7.0  # fast_simplification's ``agg``: how hard each pa
 # ------------------------------------------------------------------------------------------------------ uv_atlas.py
 GUTTER_PX = 4           # texels of clean gutter around every chart at the texture size [hand, fd14fa8]
 MAX_CHART_AREA_FRACTION = 1 / 96  # chart area cap × surface [dd9c1df: texel use 0.46; 1/128 0.43; 1/64 0.50, 2× time]
-MAX_PART_FACES = 6000   # xatlas gets the mesh in parts of at most this many faces [dd9c1df: 12000 → 6000, speed]
+MAX_PART_FACES = 1500   # xatlas gets the mesh in parts of at most this many faces [h26: 6000 → 1500, a cancel point ≤ 0.25 s apart; texel use 0.46 → 0.48]
+PIECE_SECONDS = 0.1     # one xatlas charting call gets the parts predicted to take this long (a cancel point between) [h26: 40 k faces, 2 loaded cores: calls 0.1-0.2 s]
+PIECE_PACK_SIDE = 128   # texels a side of each such call's rough packing, only to read its charts back at world scale [hand, h26]
 CHART_MAX_ITERATIONS = 1  # xatlas's chart-growing iterations, for speed [hand, fd14fa8]
 PACK_OVERSHOOT = 1.4    # the first packing request ÷ this: xatlas's atlas came out ~1.35-1.45× the side asked [fd14fa8]
 PADDING_TEXELS = 2      # xatlas padding between charts (it leaves twice this)… [hand, dd9c1df]

@@ -4,23 +4,27 @@ xatlas cuts the mesh into charts and splits vertices along the seams; its ``vmap
 vertex each new one came from. We keep the mesh as it is (original vertices, so topology and skin weights
 are untouched) and return the UVs per face corner, (F, 3, 2), which is how Blender stores them (per loop).
 
-Speed (measured on this 2-core machine, 40 k-face body from marching cubes + decimation): xatlas with
-default options takes 6-9 s, almost all of it growing and parametrising charts; its cost grows faster than
-linearly with the size of the pieces it works on (~0.8 s for 10 k faces, ~8 s for 40 k). Two measures bring
-it to ~1.3 s CPU (~0.8 s wall, as xatlas works on separate meshes in parallel threads):
-- the mesh is cut into spatially compact parts of at most ``max_part_faces`` faces (recursive median cuts
-  along the longest axis), each added to the atlas as its own mesh (the cuts become chart seams);
-- the chart area is capped at ``max_chart_area_fraction`` (1/96) of the surface: ~175 charts.
+Speed and cancelling (measured on this shared 2-core machine, 40 k-face body from marching cubes +
+decimation): xatlas with default options takes 6-9 s, almost all of it growing and parametrising charts, in
+one native call that holds the GIL and reads no cancel flag; its cost grows faster than linearly with the
+size of the pieces it works on. So:
+- the mesh is cut into spatially compact parts of at most ``max_part_faces`` (1500) faces (recursive median
+  cuts along the longest axis; the cuts become chart seams), charted a few parts per xatlas call
+  (``_chart_parts``: each call ~0.1 s, the job's progress and so its cancel flag checked between calls);
+- the chart area is capped at ``max_chart_area_fraction`` (1/96) of the surface;
+- the charts are then packed together (``add_uv_mesh``: packing only, 0.05-0.3 s a call on the loaded
+  machine at 2048²).
+The charting was one call of 2-4.5 s (6000-face parts, all at once); now no call exceeds ~0.2 s at 20 k
+faces / 1024² and ~0.3 s (the final packs) at 40 k / 2048², for the same texel use and stretch (h26 report).
 The trade against texel use (fraction of the square texture covered by triangles, at a 4 px gutter at
-2048²): cap 1/128 → 0.43, 1/96 → 0.46, 1/64 → 0.50 at almost twice the time.
+2048²), measured with the parts in one call: cap 1/128 → 0.43, 1/96 → 0.46, 1/64 → 0.50 at twice the time.
 
 Packing uses a padding of ``padding_texels`` (2, or 1 above 2048²; xatlas then leaves at least twice that
 between charts) at an atlas side chosen so that this is ``2 * gutter_px`` texels of the final
 ``texture_size``: a ``gutter_px`` gutter fits around every chart before a neighbour's gutter starts.
-xatlas only approximates the requested side, so the charts are repacked (``add_uv_mesh``: packing only,
-~0.07 s) until the side is within 15 % below the target (or, failing that, repacked with one more texel
-of padding, which always fits). The packing resolution is about a quarter to a
-third of the texture size, which keeps packing cheap.
+xatlas only approximates the requested side, so the charts are repacked until the side is within 15 %
+below the target (or, failing that, repacked with one more texel of padding, which always fits). The
+packing resolution is about a quarter to a third of the texture size, which keeps packing cheap.
 
 The atlas keeps xatlas's aspect ratio inside the unit square (the longer side spans [0, 1]), so texels are
 square. UV origin is bottom-left (Blender/glTF).
@@ -37,7 +41,7 @@ from ..errors import InputError, InternalError
 
 from .tuning import (AIM_GROW, AIM_SHRINK, CHART_MAX_ITERATIONS, GUTTER_PX, MAX_CHART_AREA_FRACTION, MAX_PART_FACES,
                      PACK_OVERSHOOT as _PACK_OVERSHOOT, PADDING_LARGE_ABOVE, PADDING_TEXELS, PADDING_TEXELS_LARGE,
-                     PADDING_TRIES, REPACK_TRIES, SIDE_FROM)
+                     PADDING_TRIES, PIECE_PACK_SIDE, PIECE_SECONDS, REPACK_TRIES, SIDE_FROM)
 
 
 @dataclass
@@ -107,6 +111,49 @@ def _split_faces(centroids, max_part_faces):
     return done
 
 
+def _chart_parts(xatlas, centred, faces, parts, chart_options, done):
+    """Charts of every part, in world units, as (vmapping, out_idx, uvs): one UV vertex list (with its original
+    vertex), the faces in input order on it, and the UVs at one common scale, ready to pack.
+
+    xatlas charts a whole atlas in one native call that holds the GIL (Blender's UI waits too) and reads no
+    cancel flag, so the parts go to it a few at a time: each call gets as many parts as the last call's
+    seconds per face predict to fit in ``PIECE_SECONDS`` (one part at least, so the first call is one part),
+    and ``done(fraction)`` (the job's progress, which checks its cancel flag) runs between calls. Several parts
+    in one call still chart in parallel on xatlas's threads. Each call packs its charts only roughly (no
+    rotation, a small atlas at a known texels per unit) to read them back at world scale."""
+    vmapping, out_idx, uvs = [], np.empty((len(faces), 3), dtype=np.int64), []
+    base, i, per_face = 0, 0, None
+    while i < len(parts):
+        n = 1
+        if per_face is not None:  # parts are about the same size (median cuts)
+            n = max(1, int(PIECE_SECONDS / max(per_face * len(parts[i]), 1e-9)))
+        group = parts[i:i + n]
+        atlas, used_of, area = xatlas.Atlas(), [], 0.0
+        for part in group:
+            used, local = np.unique(faces[part], return_inverse=True)
+            used_of.append(used)
+            f_loc = local.reshape(-1, 3)
+            t = centred[used].astype(np.float64)[f_loc]
+            area += 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
+            atlas.add_mesh(centred[used], f_loc.astype(np.uint32))
+        po = xatlas.PackOptions()
+        po.resolution, po.padding, po.bilinear, po.rotate_charts = 0, 1, False, False
+        po.texels_per_unit = float(PIECE_PACK_SIDE / np.sqrt(max(area, 1e-30)))
+        t0 = time.perf_counter()
+        atlas.generate(chart_options, po)
+        per_face = (time.perf_counter() - t0) / sum(len(p) for p in group)
+        scale = np.array([atlas.width, atlas.height], dtype=np.float64) / po.texels_per_unit
+        for j, (part, used) in enumerate(zip(group, used_of)):
+            vm_j, idx_j, uv_j = atlas.get_mesh(j)
+            vmapping.append(used[vm_j.astype(np.int64)])
+            out_idx[part] = idx_j.astype(np.int64) + base
+            uvs.append(uv_j.astype(np.float64) * scale)
+            base += len(vm_j)
+        i += len(group)
+        done(i / len(parts))
+    return np.concatenate(vmapping), out_idx, np.concatenate(uvs)
+
+
 def build_atlas(verts, faces, texture_size=2048, gutter_px=GUTTER_PX, max_chart_area_fraction=MAX_CHART_AREA_FRACTION,
                 padding_texels=None, rotate_charts=True, max_part_faces=MAX_PART_FACES, progress=None):
     """Charts + packing for a triangle mesh. Returns a ``UVAtlas`` (per-corner UVs on the original faces)."""
@@ -143,35 +190,28 @@ def build_atlas(verts, faces, texture_size=2048, gutter_px=GUTTER_PX, max_chart_
         po.rotate_charts = bool(rotate_charts)
         return po
 
-    atlas = xatlas.Atlas()
     # xatlas works in float32; centre the mesh so large offsets do not cost precision
     centred = (verts - verts.mean(axis=0)).astype(np.float32)
     parts = _split_faces(tri.mean(axis=1), max_part_faces)
-    part_verts = []
-    for part in parts:
-        used, local = np.unique(faces[part], return_inverse=True)
-        part_verts.append(used)
-        atlas.add_mesh(centred[used], local.reshape(-1, 3).astype(np.uint32))
+    tick = (lambda f: progress(f, "Unwrapping UVs")) if progress is not None else (lambda f: None)
+    vmapping, out_idx, uvs = _chart_parts(xatlas, centred, faces, parts, co, lambda done: tick(0.8 * done))
     resolution = target_side / _PACK_OVERSHOOT
-    atlas.generate(co, pack_options(resolution))
-    # merge the parts back: one list of UV vertices (with their original vertex) and the faces in input order
-    vmapping, out_idx, uvs = [], np.empty((len(faces), 3), dtype=np.int64), []
-    base = 0
-    for i, (part, used) in enumerate(zip(parts, part_verts)):
-        vm_i, idx_i, uv_i = atlas.get_mesh(i)
-        vmapping.append(used[vm_i.astype(np.int64)])
-        out_idx[part] = idx_i.astype(np.int64) + base
-        uvs.append(uv_i.astype(np.float64) * (atlas.width, atlas.height))  # in atlas texels (isotropic)
-        base += len(vm_i)
-    vmapping, uvs = np.concatenate(vmapping), np.concatenate(uvs)
-    side = max(atlas.width, atlas.height)
-    utilization = float(atlas.utilization) * atlas.width * atlas.height
-    # repack the charts (cheap: the charts are kept, only packing reruns) until the side is just right
+
+    # pack (and repack: the charts are kept, only packing reruns, ~0.07 s a call) until the side is just right
     def repack(resolution, padding):
         re = xatlas.Atlas()
         re.add_uv_mesh(uvs.astype(np.float32), out_idx.astype(np.uint32))
         re.generate(xatlas.ChartOptions(), pack_options(resolution, padding))
         return re
+
+    def take(re):
+        vm2, idx2, uv2 = re.get_mesh(0)
+        return (vmapping[vm2.astype(np.int64)], idx2.astype(np.int64), uv2.astype(np.float64) * (re.width, re.height),
+                max(re.width, re.height), float(re.utilization) * re.width * re.height)
+
+    tick(0.8)
+    atlas = repack(resolution, padding_texels)
+    vmapping, out_idx, uvs, side, utilization = take(atlas)
 
     def better(new_side, old_side):  # prefer sides that fit the target, the larger the better
         if new_side <= target_side:
@@ -185,28 +225,22 @@ def build_atlas(verts, faces, texture_size=2048, gutter_px=GUTTER_PX, max_chart_
             break
         # the side grows about linearly with the requested resolution: aim from the last attempt
         tried_res *= (AIM_SHRINK if tried_side > target_side else AIM_GROW) * target_side / tried_side
+        tick(0.85)
         re = repack(tried_res, padding_texels)
         tried_side = max(re.width, re.height)
         if re.atlas_count == 1 and better(tried_side, side):
-            vm2, idx2, uv2 = re.get_mesh(0)
-            vmapping, out_idx = vmapping[vm2.astype(np.int64)], idx2.astype(np.int64)
-            uvs = uv2.astype(np.float64) * (re.width, re.height)
-            side, atlas, side_res = tried_side, re, tried_res
-            utilization = float(re.utilization) * re.width * re.height
+            vmapping, out_idx, uvs, side, utilization = take(re)
+            atlas, side_res = re, tried_res
     for _ in range(PADDING_TRIES):  # still too big: more padding at the same packing resolution until the gap is enough
         if side <= padding_texels * texture_size / float(gutter_px):
             break
         padding_texels += 1
-        re = repack(side_res, padding_texels)
-        vm2, idx2, uv2 = re.get_mesh(0)
-        vmapping, out_idx = vmapping[vm2.astype(np.int64)], idx2.astype(np.int64)
-        uvs = uv2.astype(np.float64) * (re.width, re.height)
-        side, atlas = max(re.width, re.height), re
-        utilization = float(re.utilization) * re.width * re.height
+        tick(0.88)
+        atlas = repack(side_res, padding_texels)
+        vmapping, out_idx, uvs, side, utilization = take(atlas)
     if atlas.atlas_count != 1:
         raise InputError("The UV atlas did not fit in one texture; try a larger texture size.")
-    if progress is not None:
-        progress(0.9, "Unwrapping UVs")
+    tick(0.9)
 
     # the longer side of the packed atlas spans [0, 1] (square texels)
     uvs = uvs / float(side)
