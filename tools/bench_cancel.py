@@ -29,33 +29,36 @@ class Recorder:
 
     def __init__(self, set_at=None):
         self.flag = threading.Event()
-        self.polls = []          # (time, stage)
-        self.stage = "Starting"
+        self.polls = []          # (time, stage, step: the last progress label)
+        self.stage = self.label = "Starting"
         self.set_at = set_at     # (stage, seconds into it): set the flag then
         self._stage_t0 = time.perf_counter()
-        self.set_time = None
+        self.set_time = None     # when the flag was planned to be set (the user's ESC)
 
     def progress(self, fraction, label):
+        self.label = label
         stage = label.split(":")[0]
         if stage != self.stage:
             self.stage, self._stage_t0 = stage, time.perf_counter()
 
     def __call__(self):
         now = time.perf_counter()
-        self.polls.append((now, self.stage))
+        self.polls.append((now, self.stage, self.label))
         if self.set_at and self.set_time is None and self.stage == self.set_at[0] \
                 and now - self._stage_t0 >= self.set_at[1]:
-            self.set_time = now
+            self.set_time = self._stage_t0 + self.set_at[1]
             self.flag.set()
         return self.flag.is_set()
 
 
 def _timer_setter(rec):
-    """Sets the flag at the planned moment even when the job does not poll then (that is what is measured)."""
+    """Sets the flag at the planned moment even when the job does not poll then (that is what is measured). A
+    native call that holds the GIL (xatlas did) keeps this thread from running as well: the stop is timed from
+    the planned moment, as the user pressed ESC then, not from when this thread got to set the flag."""
     def run():
         while rec.set_time is None and not done.is_set():
             if rec.stage == rec.set_at[0] and time.perf_counter() - rec._stage_t0 >= rec.set_at[1]:
-                rec.set_time = time.perf_counter()
+                rec.set_time = rec._stage_t0 + rec.set_at[1]
                 rec.flag.set()
                 return
             time.sleep(0.002)
@@ -123,8 +126,8 @@ def main():
     print(f"{'stage':<26} {'seconds':>8} {'longest gap':>12} {'worst cancel→stop':>18}")
     worst_all = 0.0
     for stage, seconds in stages:
-        times = [t for t, s in rec.polls if s == stage]
-        gap = max((b - a for a, b in zip(times, times[1:])), default=0.0)
+        polls = [(t, label) for t, s, label in rec.polls if s == stage]
+        gap, gap_in = max(((b[0] - a[0], a[1]) for a, b in zip(polls, polls[1:])), default=(0.0, ""))
         stops = []
         for k in range(args.cancels):
             at = seconds * (k + 0.5) / args.cancels
@@ -143,7 +146,8 @@ def main():
         worst_all = max(worst_all, worst, gap)
         flag = "" if max(worst, gap) <= BOUND_S else "  over the bound"
         shown = f"{worst:17.3f}s" if measured else f"{'n/a':>18}"
-        print(f"{stage:<26} {seconds:8.2f} {gap:11.3f}s {shown} ({len(measured)} cancel run(s)){flag}")
+        print(f"{stage:<26} {seconds:8.2f} {gap:11.3f}s {shown} ({len(measured)} cancel run(s)){flag}"
+              f"  longest gap after '{gap_in}'")
     print(f"worst: {worst_all:.3f} s (bound {BOUND_S} s)")
     return 0 if worst_all <= BOUND_S else 1
 
