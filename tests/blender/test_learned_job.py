@@ -136,3 +136,27 @@ def test_add_operator_adds_a_learned_character(addon, clean_scene, job, learned_
     assert near[rows, cols].mean() > 0.97
     mrows = np.flatnonzero(mask.any(axis=1))
     assert abs(np.ptp(uv[:, 1]) / (mrows[-1] + 1 - mrows[0]) - 1) < 0.1
+
+
+def test_learned_crop_warning_is_in_the_report_warnings(addon, job, tmp_path):
+    """A person wider than PIFu's square crop (1.138 × their height) is cut at its sides: the report's own
+    ``warnings`` say so, once, not only the reconstruction's numbers (``report["fit"]``)."""
+    from PIL import Image
+
+    rgba = np.array(Image.open(job.photo))
+    alpha = rgba[..., 3] > 0
+    rows, cols = np.flatnonzero(alpha.any(axis=1)), np.flatnonzero(alpha.any(axis=0))
+    height = int(rows[-1] + 1 - rows[0])
+    wide = np.pad(rgba, ((0, 0), (height, height), (0, 0)))  # room beside the person
+    cx, half, r = height + (cols[0] + cols[-1]) // 2, int(0.7 * height), int(rows[0] + height // 5)
+    wide[r:r + max(height // 40, 2), cx - half:cx + half] = (200, 120, 80, 255)  # a pole held across the shoulders
+    assert 2 * half > 1.138 * height  # wider than the crop, by the photo's own measure
+    photo = tmp_path / "wide.png"
+    Image.fromarray(wide, "RGBA").save(photo)
+    pipeline = _mod(addon, "pipeline")
+    options = pipeline.Options(texture_size=1024, target_faces=4000, path="learned", models_dir=job.models_dir,
+                               smpl_file=job.smpl)
+    report = pipeline.run(str(photo), options).report
+    crop = [w for w in report["warnings"] if "crop" in w.lower()]
+    assert len(crop) == 1 and "cut at the sides" in crop[0], report["warnings"]
+    assert "warnings" not in report["fit"]
