@@ -52,6 +52,25 @@ def addon():
     yield mod
 
 
+@pytest.fixture(scope="module")
+def batch_script():
+    """``batch.py`` loaded for this test module (``extension_modules.load_batch_script``)."""
+    from extension_modules import load_batch_script
+
+    return load_batch_script()
+
+
+@pytest.fixture(scope="module")
+def job(addon, repo_root, tmp_path_factory):
+    """A learned job on disk for this test module: the stand-in models, the SMPL file and the cut-out photo
+    (``learned_job.write_learned_job``; needs ``onnx``, which every dev environment has)."""
+    from extension_modules import ext_module
+    from learned_job import write_learned_job
+
+    return write_learned_job(str(tmp_path_factory.mktemp("learned")), lambda n: ext_module(addon, n),
+                             repo_root / "build" / "test-fixtures")
+
+
 @pytest.fixture
 def clean_scene(addon):
     """An empty scene for each test; preferences and the enabled extension survive the reset."""

@@ -13,8 +13,6 @@ staging folder).
 
 The counts are printed (``-s``) and recorded in ``CAMPAIGN`` for the last test, which checks them."""
 
-import importlib
-import importlib.util
 import io
 import os
 import pickle
@@ -29,32 +27,13 @@ import numpy as np
 import pytest
 
 import onnx  # noqa: F401
-from learned_job import write_learned_job
+from extension_modules import ext_module
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, seed, settings, strategies as st  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[2]
 SEED = 26
 CAMPAIGN = {"tried": 0, "clear": 0, "nothing_written": 0, "no_traceback": 0, "failures": []}
-
-
-def _mod(addon, name):
-    return importlib.import_module(f"{addon.__name__}.{name}")
-
-
-@pytest.fixture(scope="module")
-def batch_script():
-    spec = importlib.util.spec_from_file_location("charphoto_batch_campaign", ROOT / "batch.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-@pytest.fixture(scope="module")
-def job(addon, repo_root, tmp_path_factory):
-    return write_learned_job(str(tmp_path_factory.mktemp("campaign-job")), lambda n: _mod(addon, n),
-                             repo_root / "build" / "test-fixtures")
 
 
 @pytest.fixture(autouse=True)
@@ -202,7 +181,7 @@ class _EvilReduce:
 
 def smpl_cases(folder, smpl_path, addon):
     """Broken SMPL files: wrong keys, wrong shapes, a pickle that runs os.system when unpickled."""
-    smpl = _mod(addon, "rigging.body.smpl")
+    smpl = ext_module(addon, "rigging.body.smpl")
     data = smpl.read_model_file(smpl_path)
     folder = Path(folder)
     cases = []

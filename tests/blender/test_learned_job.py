@@ -3,7 +3,6 @@ an SMPL file and a cut-out photo, through the headless batch and through the Add
 back by Blender and the self-check is in the report; the photo camera Blender builds sees the character where
 the photo shows the person (Blender's own projection, ``world_to_camera_view``, is the oracle)."""
 
-import importlib
 import json
 import os
 import subprocess
@@ -15,20 +14,10 @@ import numpy as np
 import pytest
 
 import onnx  # noqa: F401  the stand-in models are written with onnx (every dev venv has it)
-from learned_job import write_learned_job
+from extension_modules import ext_module
 
 ROOT = Path(__file__).resolve().parents[2]
 CHARPHOTO = ROOT / "tools" / "charphoto"
-
-
-def _mod(addon, name):
-    return importlib.import_module(f"{addon.__name__}.{name}")
-
-
-@pytest.fixture(scope="module")
-def job(addon, repo_root, tmp_path_factory):
-    return write_learned_job(str(tmp_path_factory.mktemp("learned")), lambda n: _mod(addon, n),
-                             repo_root / "build" / "test-fixtures")
 
 
 def _learned_args(job):
@@ -121,12 +110,12 @@ def test_add_operator_adds_a_learned_character(addon, clean_scene, job, learned_
     cam = next(o for o in coll.objects if o.type == "CAMERA")
     # in the photo pose, Blender's photo camera shows the character over the person, as the core's camera
     # (the self-check's projection) does
-    build = _mod(addon, "scene.build")
+    build = ext_module(addon, "scene.build")
     build.show_photo_pose(arm, True)
     mask = job.scene.photo.mask
     uv, world = _blender_projection(cam, mesh, mask.shape)
     build.show_photo_pose(arm, False)
-    quality = _mod(addon, "inference.checks.quality")
+    quality = ext_module(addon, "inference.checks.quality")
     core_uv, _ = quality.project(build.from_blender(world - np.array(arm.location)), json.loads(arm["charphoto_camera"]))
     assert np.abs(uv - core_uv).max() < 0.5
     from scipy.ndimage import binary_dilation
@@ -153,7 +142,7 @@ def test_learned_crop_warning_is_in_the_report_warnings(addon, job, tmp_path):
     assert 2 * half > 1.138 * height  # wider than the crop, by the photo's own measure
     photo = tmp_path / "wide.png"
     Image.fromarray(wide, "RGBA").save(photo)
-    pipeline = _mod(addon, "pipeline")
+    pipeline = ext_module(addon, "pipeline")
     options = pipeline.Options(texture_size=1024, target_faces=4000, path="learned", models_dir=job.models_dir,
                                smpl_file=job.smpl)
     report = pipeline.run(str(photo), options).report

@@ -5,8 +5,6 @@ folders. The batch runs in this process (``batch.process_photo``, as ``run_photo
 stand-in job, so ``os.replace`` can be made to fail the way a Windows file lock makes it fail."""
 
 import hashlib
-import importlib
-import importlib.util
 import json
 import os
 import shutil
@@ -17,27 +15,7 @@ import bpy
 import pytest
 
 import onnx  # noqa: F401  the stand-in models are written with onnx
-from learned_job import write_learned_job
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _mod(addon, name):
-    return importlib.import_module(f"{addon.__name__}.{name}")
-
-
-@pytest.fixture(scope="module")
-def batch_script():
-    spec = importlib.util.spec_from_file_location("charphoto_batch_under_test", ROOT / "batch.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-@pytest.fixture(scope="module")
-def job(addon, repo_root, tmp_path_factory):
-    return write_learned_job(str(tmp_path_factory.mktemp("learned")), lambda n: _mod(addon, n),
-                             repo_root / "build" / "test-fixtures")
+from extension_modules import ext_module
 
 
 def _args(batch_script, job, out, *extra):
@@ -70,7 +48,7 @@ def pristine(addon, batch_script, job, tmp_path_factory):
     """One batch result, made once; each test gets its own copy of it (the earlier result it replaces)."""
     out = tmp_path_factory.mktemp("pristine")
     before = _temp_entries()
-    scene_job = _mod(addon, "scene.job")
+    scene_job = ext_module(addon, "scene.job")
     real = scene_job.build_and_export
     seen = {}
 
@@ -125,7 +103,7 @@ def test_a_users_files_survive_a_new_result(addon, batch_script, job, first_resu
 def test_a_users_file_in_the_way_is_refused_not_overwritten(addon, batch_script, job, first_result):
     out, folder, _, _ = first_result
     (folder / "standin.fbx").write_bytes(b"my own fbx")
-    errors = _mod(addon, "errors")
+    errors = ext_module(addon, "errors")
     with pytest.raises(errors.InputError, match="standin.fbx is in the way"):
         batch_script.process_photo(addon, job.photo, _args(batch_script, job, out, "--format", "fbx"), str(out))
     assert (folder / "standin.fbx").read_bytes() == b"my own fbx"
