@@ -27,6 +27,7 @@ from ..geometry.rotations import swing
 from .weights import SkinWeights, transfer_weights
 
 COND_FLOOR = 1.0 / 1.5       # smallest singular value the anchored inverse allows: offsets grow at most 1.5×
+INVERSE_ROWS = 16384  # vertices un-posed per native call: ~0.1 s of SVD, a cancel check between [h26: 12 µs a vertex, loaded 2 cores]
 COND_BLEND = (COND_FLOOR, 0.8)  # exact inverse above 0.8, anchored below 1/1.5, a smooth blend between
 
 # (shoulder, elbow) joint names per arm: SMPL's, then MakeHuman/MPFB2's (Anny)
@@ -172,6 +173,19 @@ def conditioned_inverse(T, verts, body_points, body_rest_points):
     1/``COND_FLOOR`` = 1.5×. The two blend smoothly (alpha: 0 where s ≥ COND_BLEND[1], 1 where s ≤ COND_BLEND[0]).
 
     Returns (exact N×3, anchored N×3, alpha N)."""
+    n = len(T)
+    exact, anchored, alpha = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
+    # some rows at a time: one SVD of every vertex's matrix was a single native call of ~1 s on a learned mesh
+    # (150 k vertices), and a job's cancel check waits for it; the rows are independent
+    for a in range(0, n, INVERSE_ROWS):
+        b = min(n, a + INVERSE_ROWS)
+        exact[a:b], anchored[a:b], alpha[a:b] = _conditioned_rows(T[a:b], verts[a:b], body_points[a:b],
+                                                                  body_rest_points[a:b])
+    return exact, anchored, alpha
+
+
+def _conditioned_rows(T, verts, body_points, body_rest_points):
+    """``conditioned_inverse`` of some rows."""
     M = T[:, :, :3]
     U, S, Vt = np.linalg.svd(M)
     s_min = S[:, -1]
