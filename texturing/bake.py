@@ -35,8 +35,8 @@ from ..geometry.mesh import vertex_normals
 from ..geometry.colour import linear_to_srgb8, srgb_to_linear
 from ..geometry.raster import barycentric_planes, face_map
 
-from .tuning import (BATCH_TEXELS as _BATCH_TEXELS, CHUNK_TEXELS, GUTTER_ROWS as _GUTTER_ROWS, SAMPLER_CHUNK_TEXELS,
-                     SCAN_ROW_COST)
+from .tuning import (BATCH_TEXELS as _BATCH_TEXELS, CHUNK_TEXELS, GUTTER_BLOCK, GUTTER_MARGIN, GUTTER_ROWS as _GUTTER_ROWS,
+                     GUTTER_TILE, SAMPLER_CHUNK_TEXELS, SCAN_ROW_COST)
 
 VALID_SIZES = (256, 512, 1024, 2048, 4096)
 _EDGE_EPS = 1e-6
@@ -171,12 +171,53 @@ def rasterize(loop_uvs, size, progress=None):
     return _Layout(loop_uvs, size, progress).texels()
 
 
+def nearest_covered(coverage):
+    """(rows, cols), int32 (H, W): a nearest covered texel of every texel, worked out in tiles.
+
+    One distance transform of a whole 2048² texture is a single native call of 0.5-1.4 s (5 s at 4096²) that
+    a job's cancel check waits for; a tile's, with ``GUTTER_MARGIN`` texels of its neighbours around it, is a
+    small fraction of that. Within the margin of a chart the tile's answer is the nearest texel of the whole
+    texture (anything outside the window is farther). Texels farther from every chart, which only mipmaps
+    read, get a covered texel of the nearest covered ``GUTTER_BLOCK``² block."""
+    h, w = coverage.shape
+    ir, ic = np.empty((h, w), np.int32), np.empty((h, w), np.int32)
+    far = np.ones((h, w), bool)
+    t, m = GUTTER_TILE, GUTTER_MARGIN
+    for r0 in range(0, h, t):
+        for c0 in range(0, w, t):
+            r1, c1 = min(h, r0 + t), min(w, c0 + t)
+            wr, wc = max(0, r0 - m), max(0, c0 - m)
+            window = coverage[wr:min(h, r1 + m), wc:min(w, c1 + m)]
+            if not window.any():
+                continue
+            d, (sr, sc) = ndimage.distance_transform_edt(~window, return_indices=True)
+            core = (slice(r0 - wr, r1 - wr), slice(c0 - wc, c1 - wc))
+            ir[r0:r1, c0:c1], ic[r0:r1, c0:c1] = sr[core] + wr, sc[core] + wc
+            far[r0:r1, c0:c1] = d[core] > m
+    if far.any():
+        k = GUTTER_BLOCK
+        hb, wb = -(-h // k), -(-w // k)
+        padded = np.zeros((hb * k, wb * k), bool)
+        padded[:h, :w] = coverage
+        blocks = padded.reshape(hb, k, wb, k).transpose(0, 2, 1, 3).reshape(hb, wb, k * k)
+        first, empty = blocks.argmax(axis=2), ~blocks.any(axis=2)  # a covered texel of each block that has one
+        del padded, blocks
+        _, (br, bc) = ndimage.distance_transform_edt(empty, return_indices=True)
+        for r0 in range(0, h, k * 8):  # a band of rows at a time keeps the index arrays small
+            fr, fc = np.nonzero(far[r0:r0 + k * 8])
+            fr += r0
+            b_r, b_c = br[fr // k, fc // k], bc[fr // k, fc // k]
+            f = first[b_r, b_c]
+            ir[fr, fc], ic[fr, fc] = b_r * k + f // k, b_c * k + f % k
+    return ir, ic
+
+
 def fill_gutter(rgba, coverage):
     """Give every uncovered texel the value of the nearest covered texel (in place). Returns ``rgba``."""
     if coverage.all() or not coverage.any():
         return rgba
     h, w = coverage.shape
-    ir, ic = ndimage.distance_transform_edt(~coverage, return_distances=False, return_indices=True)
+    ir, ic = nearest_covered(coverage)
     flat = rgba.reshape(h * w, -1)
     # a band of rows at a time (covered texels are their own nearest, so reads never see a written texel)
     for r0 in range(0, h, _GUTTER_ROWS):

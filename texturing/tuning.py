@@ -33,4 +33,7 @@ BATCH_TEXELS = 1 << 21  # the UV scan's batch budget (texels' worth of arrays at
 SCAN_ROW_COST = 16      # …a (triangle, row) pair counted as this many texels of it [hand, fd14fa8]
 CHUNK_TEXELS = 1 << 18  # texels interpolated / sampled at once: a few MB per float64 array [fccf25d: 4096² 351 MiB]
 SAMPLER_CHUNK_TEXELS = 1 << 18  # most texels one call of a colour sampler gets [hand, fd14fa8]
+GUTTER_TILE = 512       # the gutter's nearest-texel search works in tiles of this side… [h26: 2048² in one call 0.5-1.4 s]
+GUTTER_MARGIN = 32      # …seeing this many texels of its neighbours: exact within this distance of a chart [hand, h26]
+GUTTER_BLOCK = 8        # texels farther than that take a texel of the nearest covered block of this side [hand, h26]
 GUTTER_ROWS = 256       # rows of the gutter fill's index arithmetic at once [fccf25d: bench_bake --memory]

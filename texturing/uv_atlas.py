@@ -120,9 +120,10 @@ def _chart_parts(xatlas, centred, faces, parts, chart_options, done):
     seconds per face predict to fit in ``PIECE_SECONDS`` (one part at least, so the first call is one part),
     and ``done(fraction)`` (the job's progress, which checks its cancel flag) runs between calls. Several parts
     in one call still chart in parallel on xatlas's threads. Each call packs its charts only roughly (no
-    rotation, a small atlas at a known texels per unit) to read them back at world scale."""
+    rotation, a small atlas at a known texels per unit) to read them back at world scale, and its atlas is
+    placed beside the previous calls' (xatlas's packing from UVs takes overlapping charts for one chart)."""
     vmapping, out_idx, uvs = [], np.empty((len(faces), 3), dtype=np.int64), []
-    base, i, per_face = 0, 0, None
+    base, i, per_face, x0 = 0, 0, None, 0.0
     while i < len(parts):
         n = 1
         if per_face is not None:  # parts are about the same size (median cuts)
@@ -147,9 +148,10 @@ def _chart_parts(xatlas, centred, faces, parts, chart_options, done):
             vm_j, idx_j, uv_j = atlas.get_mesh(j)
             vmapping.append(used[vm_j.astype(np.int64)])
             out_idx[part] = idx_j.astype(np.int64) + base
-            uvs.append(uv_j.astype(np.float64) * scale)
+            uvs.append(uv_j.astype(np.float64) * scale + (x0, 0.0))
             base += len(vm_j)
-        i += len(group)
+        x0 += scale[0] + 2.0 / po.texels_per_unit  # each call's charts beside the last's: packing from UVs
+        i += len(group)                              # merges charts that overlap, so none may
         done(i / len(parts))
     return np.concatenate(vmapping), out_idx, np.concatenate(uvs)
 
