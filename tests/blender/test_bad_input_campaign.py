@@ -29,7 +29,7 @@ import pytest
 import onnx  # noqa: F401
 from extension_modules import ext_module
 
-hypothesis = pytest.importorskip("hypothesis")
+import hypothesis  # noqa: E402  (requirements/dev-common.txt: the campaign must not skip itself silently)
 from hypothesis import HealthCheck, given, seed, settings, strategies as st  # noqa: E402
 
 SEED = 26
