@@ -286,3 +286,71 @@ def test_the_face_alignment_uses_the_head_sown_corners():
     assert by_name["right eye, inner corner"] == (corners["eye.R"][1],)
     assert by_name["mouth, right corner"] == (corners["mouth"][0],)
     assert by_name["mouth, left corner"] == (corners["mouth"][1],)
+
+
+# ------------------------------------------------------------------ garments as regions (issue 28): the label cases
+# per case, each garment and the true labels that make it (a garment's own print counts as the garment), and the
+# labels whose colour its back may have (a jersey's back is the jersey: its letters and number are on the front)
+LABEL_GARMENTS = {
+    "jersey_front_letters": {"jersey": (("jersey", "letters", "number"), ("jersey",)),
+                             "trousers": (("bottom",), ("bottom",))},
+    "patterned_skirt": {"shirt": (("shirt",), ("shirt",)), "skirt": (("skirt", "flower"), ("skirt", "flower"))},
+}
+
+
+# the patterned skirt is not met yet (issue 28's next step): its thighs' backs take the shins' skin at the knee (the
+# band fill's side colour there, a garment of the thigh at that height) and a flat ground colour loses to a print
+# all round by more than 1.2× the front's error (main: the same numbers)
+LABEL_CASE_PARAMS = ["jersey_front_letters",
+                     pytest.param("patterned_skirt", marks=pytest.mark.xfail(strict=True, reason="issue 28: not yet"))]
+
+
+@pytest.fixture(scope="module")
+def label_results():
+    from character_from_photo.rigging.body.anny import load_anny
+
+    model = load_anny()
+    out = {}
+    for name, it in load_cases(labelling=True).items():
+        photo = load_photo(it["photo"])
+        out[name] = evaluate(it, reconstruct_builtin(photo, detect_person(photo)), model)
+    return out
+
+
+@pytest.mark.parametrize("case", LABEL_CASE_PARAMS)
+def test_garment_backs_within_1_2x_the_front(label_results, case):
+    """Issue 28, per garment of the label cases (a jersey whose letters and number cross its front to its sides, a
+    skirt with a print all round): the mean colour error of the back points against the render from behind stays
+    within 1.2× that of the front points against the photo, over points ``INTERIOR_M`` inside the garment's edges.
+    The jersey's true back is plain jersey; the skirt's back has the print."""
+    bad = []
+    for name, r in [(case, label_results[case])]:
+        for what, (labels, _) in LABEL_GARMENTS[name].items():
+            sel = np.isin(r["label"], labels) & ~np.isnan(r["truth"][:, 0]) & r["interior"]
+            fr, bk = sel & r["front"], sel & r["back"]
+            assert fr.sum() > 300 and bk.sum() > 300, f"{name} {what}: {fr.sum()} front, {bk.sum()} back points"
+            ef, eb = _err(r["colour"][fr], r["truth"][fr]), _err(r["colour"][bk], r["truth"][bk])
+            print(f"{name} {what}: colour error front {ef:.4f}, back {eb:.4f} (ratio {eb / ef:.2f})")
+            if eb > 1.2 * ef:
+                bad.append(f"{name} {what}: back error {eb:.4f} > 1.2 × front {ef:.4f}")
+    assert not bad, bad
+
+
+@pytest.mark.parametrize("case", LABEL_CASE_PARAMS)
+def test_no_garment_back_coloured_like_another(label_results, case):
+    """Issue 28: on the back of every garment of the label cases (points the photo does not show, ``INTERIOR_M``
+    inside its edges), at most 1 % of the points are nearer in colour to another label of the case (another garment,
+    skin, hair, or a front-only print: the jersey's letters) than to every label the garment's back may have."""
+    bad = []
+    for name, r in [(case, label_results[case])]:
+        k, labels = _classify(r, r["colour"])
+        for what, (mine, back_ok) in LABEL_GARMENTS[name].items():
+            back = np.isin(r["label"], mine) & ~r["front"] & r["interior"]
+            other = ~np.isin(np.asarray(labels)[k[back]], back_ok)
+            worst = {lab: float((np.asarray(labels)[k[back]] == lab).mean()) for lab in labels if lab not in back_ok}
+            print(f"{name} {what}: {100 * other.mean():.2f}% of {back.sum()} back points coloured like another "
+                  f"label; by label: { {a: round(100 * b, 2) for a, b in worst.items() if b > 0} }")
+            if max(worst.values()) > 0.01:
+                bad.append(f"{name} {what}: {100 * max(worst.values()):.1f}% of its back coloured like "
+                           f"{max(worst, key=worst.get)}")
+    assert not bad, bad

@@ -53,6 +53,7 @@ import numpy as np
 from ...geometry.mesh import laplacian, unique_edges
 from .parts import HEAD, PART_INDEX, PARTS, TORSO, compatible, mirror_part, part_coordinates
 
+from . import labels as texture_labels
 from .matcap import Matcap, weighted_median
 from .tuning import (BARE_HUE_TOL, BIN_M, DECAY_M, FACE_AZ, FALLBACK_GREY, FRONT_FLOOR, GARMENT_LOG_FLOOR, HAIR_FROM,
                      HIPS_BELOW, HUE_TOL, INSERT_MAX_M, LIGHT_RATIO, MIN_BAND_SAMPLES, MIN_CHEST_SAMPLES,
@@ -356,14 +357,31 @@ def fade_residual(L, known, residual, decay=DECAY_M):
 
 def fill_colours(verts, faces, parts, axes, colours, conf, normals, heights=None, levels=None, hair=None,
                  head_outline=None):
-    """(V, 3) fill colours and the ``dominant_colours`` (dominant colour (V, 3), ``Bands``, heights, shading):
+    """(V, 3) fill colours and the ``dominant_colours`` (dominant colour (V, 3), ``Bands``, heights, shading) with
+    (V,) bool: the vertices whose colour is their label's rather than their band's (``texture_labels``):
     the fill is the seen colour where seen, elsewhere the part's dominant colour plus the faded residual of the seen
     colours around. ``colours`` are the photo's colours at the vertices (valid where ``conf`` > 0)."""
     verts = np.asarray(verts, dtype=np.float64)
     parts = np.asarray(parts, dtype=np.int64)
     seen = conf >= SEEN_CONF
     dominant = dominant_colours(verts, parts, axes, colours, seen, normals, heights, levels, hair, head_outline)
-    dom = dominant[0]
+    dom, bands, s, shade = dominant
+    # garments as regions (``texture_labels``): a hidden vertex whose band colour is a label that is no garment of
+    # its part there (a front feature) takes a garment's colour, shaded (the head and the hands keep their rules)
+    plain = np.zeros(len(verts), dtype=bool)
+    got = texture_labels.label_surface(verts, faces, parts, colours, conf, seen, s,
+                                       part_coordinates(verts, parts, axes)[1])
+    if got is not None:
+        lab, models, part_colours, garment, owner = got
+        hid = np.nonzero(~seen & ~np.isin(parts, [HEAD, *HANDS]))[0]
+        band = models.classify(bands(parts[hid], s[hid]))
+        # a feature's band takes the garment it is a feature of there, any other the vertex's own label
+        to = np.where(owner[parts[hid], band] != band, owner[parts[hid], band], lab[hid])
+        want = part_colours[parts[hid], to]
+        swap = (band != to) & ~garment[hid, band] & ~np.isnan(want[:, 0])
+        dom = dom.copy()
+        dom[hid[swap]] = want[swap] * shade[hid[swap], None]
+        plain[hid[swap]] = True
     E = unique_edges(faces)
     E = E[parts[E[:, 0]] == parts[E[:, 1]]]  # the fill never crosses from one part into another
     L = laplacian(E, len(verts), 1.0 / np.maximum(np.sum((verts[E[:, 0]] - verts[E[:, 1]]) ** 2, axis=1), 1e-8))
@@ -374,4 +392,4 @@ def fill_colours(verts, faces, parts, axes, colours, conf, normals, heights=None
     res = fade_residual(L, seen, res)
     fill = np.clip(dom + res, 0.0, 1.0)
     fill[seen] = colours[seen]
-    return fill, dominant
+    return fill, (dom, bands, s, shade, plain)

@@ -5,7 +5,8 @@ over the body's vertex spacing, 2-3 cm on the torso. Here a texel instead takes 
 (``texture_fill.Bands``: the step stays where the fill put it), shaded by the light interpolated from the
 triangle's corners, plus the corners' residual (their colour minus their band colour: the seen colour, the faded
 variation of the garment) interpolated. At a vertex this is its own colour. A triangle whose corners lie in
-different parts keeps the plain interpolation of the corners' colours (a part's heights run along its own axis).
+different parts, or with a corner the labelling coloured (``plain``: its colour is its label's, not its band's),
+keeps the plain interpolation of the corners' colours (a part's heights run along its own axis).
 """
 
 import numpy as np
@@ -17,8 +18,9 @@ class TexelFill:
     """Per-vertex parts, heights (the fill's), shading factors and colours of the textured surface, with the
     ``Bands`` the fill looked up; ``on(...)`` gives the texel colours of a (decimated) copy of the surface."""
 
-    def __init__(self, parts, heights, shade, colours, bands):
+    def __init__(self, parts, heights, shade, colours, bands, plain=None):
         self.parts = np.asarray(parts, dtype=np.int64)
+        self.plain = np.zeros(len(self.parts), bool) if plain is None else np.asarray(plain, dtype=bool)
         self.heights = np.asarray(heights, dtype=np.float64)
         self.shade = np.asarray(shade, dtype=np.float64)
         self.colours = np.asarray(colours, dtype=np.float64)
@@ -33,7 +35,7 @@ class TexelFill:
         faces = np.asarray(faces, dtype=np.int64)
         colours = np.asarray(colours, dtype=np.float64)
         if len(verts) == len(self.parts) and np.array_equal(faces, np.asarray(source_faces, dtype=np.int64)):
-            parts, s, shade, res = self.parts, self.heights, self.shade, self.residual
+            parts, s, shade, res, plain = self.parts, self.heights, self.shade, self.residual, self.plain
         else:
             from ...geometry.mesh import vertex_normals
             from ...geometry.proximity import closest_points
@@ -44,6 +46,7 @@ class TexelFill:
             corner = sf[c.face]
             rows = np.arange(len(corner))
             parts = self.parts[corner[rows, np.argmax(c.bary, axis=1)]]
+            plain = self.plain[corner[rows, np.argmax(c.bary, axis=1)]]
             w = c.bary * (self.parts[corner] == parts[:, None])       # heights only within the part
             w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
             s = np.einsum("nk,nk->n", w, self.heights[corner])
@@ -55,7 +58,7 @@ class TexelFill:
             corner = faces[face]
             b = np.asarray(bary, dtype=np.float64)
             pc = parts[corner]
-            one = (pc[:, 0] == pc[:, 1]) & (pc[:, 1] == pc[:, 2])
+            one = (pc[:, 0] == pc[:, 1]) & (pc[:, 1] == pc[:, 2]) & ~plain[corner].any(axis=1)
             out = np.empty((len(face), 3))
             # corners of different parts: their colours interpolated in linear light (as the bake's vertex colours)
             out[~one] = linear_to_srgb(np.einsum("nk,nkc->nc", b[~one], lin[corner[~one]]))

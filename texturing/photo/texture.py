@@ -189,12 +189,12 @@ def texture_surface(verts, faces, photo_rgb, mask, camera, parts=None, axes=None
             s, _, _ = texture_parts.part_coordinates(face.head_points[mouth], np.full(int(mouth.sum()),
                                                                                    texture_parts.HEAD), axes)
             levels["mouth"] = float(s.mean())
-    fill, (_, bands, heights, shade) = texture_fill.fill_colours(
+    fill, (_, bands, heights, shade, plain) = texture_fill.fill_colours(
         verts, faces, parts, axes, colours, conf, normals, heights, levels, hair=top_of_head_colour(vis, photo, mask),
         head_outline=lambda s: head_outline_colours(vis, photo, mask, axes, s))
     c = conf[:, None]
     tex.vertex_colors = np.clip(c * colours + (1 - c) * fill, 0.0, 1.0)
-    tex._texels = TexelFill(parts, heights, shade, tex.vertex_colors, bands)
+    tex._texels = TexelFill(parts, heights, shade, tex.vertex_colors, bands, plain)
     tex.seen = seen
     tex.fill = fill
     tex.numbers = {"seen_fraction": float(seen.mean()),

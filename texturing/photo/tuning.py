@@ -94,6 +94,16 @@ INSERT_MAX_M = 0.15     # a run this long at most between one garment's runs is 
 BARE_HUE_TOL = 0.1      # side samples this near the face's hue are bare arms [8154814: arms 0.01-0.03, camel coat 0.14]
 FALLBACK_GREY = 0.5     # sRGB grey of every part when the photo shows none of the character [hand, a00b6c5]
 
+# ------------------------------------------------------------------------ labels.py: garments as regions (issue 28)
+KMEANS_K = 8            # colour models: k-means clusters before merging [hand, issue 28]
+LIGHT_WEIGHT = 0.5      # CIELAB lightness weighted by this against a*, b* (shading moves L*) [hand, issue 28]
+MERGE_DE = 12.0         # clusters nearer than this (weighted ΔE) are one garment [hand, issue 28: label renders]
+MIN_SHARE = 0.005       # a cluster with less of the seen surface joins its nearest [hand, issue 28]
+AXIAL_STRETCH = 4.0     # the walker's lengths along a part's axis count this many times [hand, issue 28: label renders]
+EDGE_DE = 10.0          # the walker's edge between two seen vertices fades over this colour difference [hand]
+DATA_WEIGHT = 1.0       # the colour posterior's pull at a seen vertex, × a typical edge weight [hand, issue 28]
+PRIOR_WEIGHT = 0.05     # the garment layout's pull everywhere, × a typical edge weight [hand, issue 28: label renders]
+
 # ---------------------------------------------------------------------------------- matcap.py: the photo's light
 MATCAP_BINS = 8         # the photo's light, in bins of the normal's camera-frame (x, y)… [hand, e182bcc]
 MIN_SHADE_SAMPLES = 5   # …with at least this many samples… [hand, e182bcc]
