@@ -11,7 +11,8 @@ import bpy
 from . import build, camera, material
 
 # The ID collections a character build can add to.
-_ID_KINDS = ("objects", "meshes", "armatures", "materials", "images", "actions", "cameras", "collections")
+_ID_KINDS = ("objects", "meshes", "armatures", "materials", "images", "actions", "cameras", "collections", "texts",
+             "node_groups")  # Rigify adds a UI script (text) and widget meshes
 
 
 @dataclass
@@ -20,6 +21,7 @@ class CharacterObjects:
     armature: object
     mesh: object
     camera: object = None
+    control_rig: object = None  # the Rigify rig when asked for (scene/rigify.py); mocap stays on ``armature``
 
 
 def _snapshot():
@@ -38,8 +40,9 @@ def _remove_added(before):
 
 
 def add_character_to_scene(character, context, photo_path=None, location=(0.0, 0.0, 0.0), photo_pose=False,
-                           mocap=(), mocap_stack=False):
-    """Build ``character`` at ``location``; returns (CharacterObjects, warnings)."""
+                           mocap=(), mocap_stack=False, rig="plain"):
+    """Build ``character`` at ``location``; returns (CharacterObjects, warnings). ``rig``: "plain" (the deform
+    armature) or "rigify" (Rigify controls bound on top of it, ``scene/rigify.py``)."""
     before = _snapshot()
     warnings = []
     try:
@@ -56,12 +59,19 @@ def add_character_to_scene(character, context, photo_path=None, location=(0.0, 0
             warnings += list(apply_mocap(arm, list(mocap), scene=context.scene, stack=mocap_stack))
         if photo_pose:
             build.show_photo_pose(arm, True)
+        control = None
+        if rig == "rigify":
+            from .rigify import add_rigify_controls
+
+            control, notes, _ = add_rigify_controls(character, arm, mesh, context)
+            warnings += notes
         for ob in context.view_layer.objects:
             ob.select_set(False)
-        arm.select_set(True)
+        top = control or arm
+        top.select_set(True)
         mesh.select_set(True)
-        context.view_layer.objects.active = arm
-        return CharacterObjects(coll, arm, mesh, cam), warnings
+        context.view_layer.objects.active = top
+        return CharacterObjects(coll, arm, mesh, cam, control), warnings
     except BaseException:
         _remove_added(before)
         raise

@@ -20,6 +20,7 @@ from contextlib import contextmanager
 import bpy
 
 from ..errors import InputError, InternalError
+from .rigify import deforming_with
 
 _CHANNELS = ("location", "rotation_quaternion", "rotation_euler", "rotation_axis_angle", "scale")
 FORMATS = {"GLB": ".glb", "FBX": ".fbx"}
@@ -119,8 +120,8 @@ def _run_exporter(file_format, exporter, path, **kwargs):
 def export_glb(context, armature, mesh, path, bone_names="builtin"):
     """``path`` (.glb) with the skinned mesh, its texture and every NLA track as an animation."""
     check_writable(path)
-    _select_only(context, [armature, mesh])
-    with _pose_kept(armature), _bone_names(armature, bone_names):
+    with deforming_with(mesh, armature), _pose_kept(armature), _bone_names(armature, bone_names):
+        _select_only(context, [armature, mesh])
         return _run_exporter(
             "glTF", bpy.ops.export_scene.gltf, path, export_format="GLB", use_selection=True, export_skins=True,
             export_animations=True, export_animation_mode="NLA_TRACKS", export_yup=True,
@@ -133,8 +134,8 @@ def export_glb(context, armature, mesh, path, bone_names="builtin"):
 def export_fbx(context, armature, mesh, path, bone_names="builtin"):
     """``path`` (.fbx) with the armature, the skinned mesh, embedded texture and baked NLA strips."""
     check_writable(path)
-    _select_only(context, [armature, mesh])
-    with _pose_kept(armature), _bone_names(armature, bone_names):
+    with deforming_with(mesh, armature), _pose_kept(armature), _bone_names(armature, bone_names):
+        _select_only(context, [armature, mesh])
         return _run_exporter(
             "FBX", bpy.ops.export_scene.fbx, path, use_selection=True, object_types={"ARMATURE", "MESH"}, add_leaf_bones=False,
             bake_anim=True, bake_anim_use_nla_strips=True, bake_anim_use_all_actions=False,
