@@ -149,6 +149,17 @@ def _carry_weights(mesh_obj, character, rig):
 def _follow_deform_rig(rig, arm_obj, mapping):
     """Each DEF bone follows its deform bone's motion (Armature constraint, last in the stack)."""
     rig[MOCAP_PROP] = 1.0
+    # The Armature constraint deforms its owner like the modifier deforms a vertex: a parent's motion would
+    # count twice, so the DEF bones lose their parents (their Copy Transforms from the ORG bones still place them).
+    bpy.context.view_layer.objects.active = rig
+    bpy.ops.object.mode_set(mode="EDIT")
+    try:
+        for eb in rig.data.edit_bones:
+            if eb.name.startswith("DEF-"):
+                eb.parent = None
+                eb.bbone_segments = 1  # straight bones, as the deform rig has: a clip deforms the same
+    finally:
+        bpy.ops.object.mode_set(mode="OBJECT")
     ours_of = {}
     for ours, def_name in mapping.items():  # the first (parent-most) of our bones that maps to it drives it
         ours_of.setdefault(def_name, ours)

@@ -125,6 +125,8 @@ def test_mocap_on_the_control_rig_deforms_like_the_plain_rig(addon, built):
     err = np.linalg.norm(controlled - plain, axis=1)
     print(f"mocap frame {frame}: vertices moved up to {np.linalg.norm(plain - rest, axis=1).max() * 100:.1f} cm; "
           f"control rig vs plain rig: max {err.max() * 1000:.2f} mm, median {np.median(err) * 1000:.3f} mm")
+    worst = np.argsort(err)[-200:]
+    print("worst vertices' bones:", sorted({ch.joint_names[j] for j in np.asarray(ch.skin_indices)[worst, 0]}))
     assert np.linalg.norm(plain - rest, axis=1).max() > 0.05
     assert err.max() < 0.01
 
