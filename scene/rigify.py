@@ -33,6 +33,8 @@ _SIDED = {
 for _i, _f in enumerate(("index", "middle", "ring", "pinky"), start=2):
     for _k in (1, 2, 3):
         _SIDED[f"finger{_i}-{_k}"] = f"f_{_f}.0{_k}"
+for _i in range(1, 6):
+    _SIDED[f"toe{_i}-1"] = "toe"
 DEF_OF = {"root": "spine", "spine05": "spine", "spine04": "spine.001", "spine03": "spine.002", "spine02": "spine.003",
           "spine01": "spine.003", "neck01": "spine.004", "neck02": "spine.005", "neck03": "spine.005",
           "head": "spine.006", "eye.L": "spine.006", "eye.R": "spine.006", "jaw": "jaw"}
@@ -128,44 +130,106 @@ def _write_groups(mesh_obj, names, dense):
                 g.add(hit.tolist(), float(2.0 ** (k - bits)), "ADD")
 
 
-def _carry_weights(mesh_obj, character, rig):
-    """The character's weights onto the DEF bones (names in ``rig``) by DEF_OF."""
-    def_names = sorted({f"DEF-{d}" for d in DEF_OF.values() if f"DEF-{d}" in rig.data.bones})
-    col = {n: i for i, n in enumerate(def_names)}
-    target = []
-    for j, name in enumerate(character.joint_names):
+def _plan(character, rig):
+    """Our bone -> the control rig's deform bone that carries its weights, one to one.
+
+    The first of our bones (parents first) that maps to a generated DEF bone by ``DEF_OF`` gets it; every other
+    one (a bone that shares a DEF bone, a toe or a face bone without one) gets its own extra ``DEF-<ours>``,
+    hosted by the DEF bone it would have joined (``_host``). One to one is what makes a clip deform exactly as
+    on the plain rig: two of our bones that move apart in a clip cannot share one DEF bone's motion.
+    Returns ({ours: DEF name}, {extra DEF name: (ours, host DEF name)})."""
+    names = set(rig.data.bones.keys())
+    taken, owner, extra = set(), {}, {}
+    for j, ours in enumerate(character.joint_names):
         k = j
-        while f"DEF-{DEF_OF.get(character.joint_names[k], '?')}" not in col:  # toes etc.: the nearest mapped parent
+        while f"DEF-{DEF_OF.get(character.joint_names[k], '?')}" not in names:  # the nearest mapped ancestor
             k = int(character.parents[k])
-        target.append(col[f"DEF-{DEF_OF[character.joint_names[k]]}"])
-    dense = np.zeros((character.n_verts, len(def_names)))
+        host = f"DEF-{DEF_OF[character.joint_names[k]]}"
+        if k == j and host not in taken:
+            taken.add(host)
+            owner[ours] = host
+        else:
+            owner[ours] = f"DEF-{ours}"
+            extra[owner[ours]] = (ours, host)
+    return owner, extra
+
+
+def _carry_weights(mesh_obj, character, owner):
+    """The character's weights onto the control rig's deform bones, column for column (``owner`` from _plan)."""
+    def_names = [owner[n] for n in character.joint_names]
+    dense = np.zeros((character.n_verts, character.n_joints))
     rows = np.repeat(np.arange(character.n_verts), character.skin_indices.shape[1])
-    cols = np.asarray(target)[np.asarray(character.skin_indices).ravel()]
-    np.add.at(dense, (rows, cols), np.asarray(character.skin_weights, np.float64).ravel())
+    np.add.at(dense, (rows, np.asarray(character.skin_indices).ravel()),
+              np.asarray(character.skin_weights, np.float64).ravel())
     _write_groups(mesh_obj, def_names, dense)
-    return {character.joint_names[j]: def_names[target[j]] for j in range(character.n_joints)}
 
 
-def _follow_deform_rig(rig, arm_obj, mapping):
-    """Each DEF bone follows its deform bone's motion (Armature constraint, last in the stack)."""
+def _org_of(def_name):
+    return "ORG-" + def_name[len("DEF-"):]
+
+
+def _host(rig, ebones, def_name, old_parent):
+    """The bone that carries DEF bone ``def_name`` when the controls move it, without the clip's follow: its ORG
+    bone, else the bone it copies (a limb's second segment copies a tweak), else its old parent's host."""
+    if _org_of(def_name) in ebones:
+        return ebones[_org_of(def_name)]
+    pb = rig.pose.bones[def_name]
+    sub = next((c.subtarget for c in pb.constraints if c.type == "COPY_TRANSFORMS" and c.subtarget), None)
+    if sub:
+        return ebones[sub]
+    up = old_parent.get(def_name)
+    return None if up is None else _host(rig, ebones, up, old_parent) if up.startswith("DEF-") else ebones[up]
+
+
+def _follow_deform_rig(rig, arm_obj, owner, extra):
+    """Each of the control rig's deform bones follows its one deform bone's motion (Armature constraint, last
+    in its stack); the extra bones of ``_plan`` are added first, each riding on its host's carrier."""
     rig[MOCAP_PROP] = 1.0
-    # The Armature constraint deforms its owner like the modifier deforms a vertex: a parent's motion would
-    # count twice, so the DEF bones lose their parents (their Copy Transforms from the ORG bones still place them).
+    to_rig = np.array(rig.matrix_world.inverted() @ arm_obj.matrix_world)
     bpy.context.view_layer.objects.active = rig
     bpy.ops.object.mode_set(mode="EDIT")
     try:
-        for eb in rig.data.edit_bones:
+        ebones = rig.data.edit_bones
+        old_parent = {eb.name: eb.parent.name for eb in ebones if eb.parent is not None}
+        carrier = {}
+        for eb in ebones:
             if eb.name.startswith("DEF-"):
+                host = _host(rig, ebones, eb.name, old_parent)
+                carrier[eb.name] = host.name if host is not None else None
+        def_coll = rig.data.collections_all.get("DEF")
+        for name, (ours, host) in extra.items():
+            src = arm_obj.data.bones[ours]
+            eb = ebones.new(name)
+            m = to_rig @ np.array(src.matrix_local)
+            eb.head = (to_rig @ np.append(np.array(src.head_local), 1.0))[:3].tolist()
+            eb.tail = (to_rig @ np.append(np.array(src.tail_local), 1.0))[:3].tolist()
+            eb.align_roll(m[:3, 2].tolist())
+            eb.use_deform = True
+            eb.parent = ebones[carrier[host]] if carrier[host] else None
+            if def_coll is not None:
+                def_coll.assign(eb)
+        for eb in ebones:
+            if eb.name.startswith("DEF-") and eb.name not in extra:
+                # The Armature constraint deforms its owner like the modifier deforms a vertex: a parent's
+                # motion would count twice, so the DEF bones lose their parents (their Copy Transforms from
+                # the ORG bones still place them).
                 eb.parent = None
                 eb.bbone_segments = 1  # straight bones, as the deform rig has: a clip deforms the same
+            elif eb.parent is not None and eb.parent.name.startswith("DEF-"):
+                # Rigify hangs the palms (and so the fingers) on DEF-hand: with DEF-hand following the clip the
+                # fingers' ORG chain, and the DEF fingers copying it, would get the clip twice. Hang them on
+                # what carries DEF-hand instead: the controls move them as before, the clip does not.
+                eb.parent = ebones[carrier[eb.parent.name]] if carrier[eb.parent.name] else None
     finally:
         bpy.ops.object.mode_set(mode="OBJECT")
-    ours_of = {}
-    for ours, def_name in mapping.items():  # the first (parent-most) of our bones that maps to it drives it
-        ours_of.setdefault(def_name, ours)
-    for def_name, ours in ours_of.items():
-        pb = rig.pose.bones[def_name]
-        con = pb.constraints.new("ARMATURE")
+    for pb in rig.pose.bones:  # likewise constraints (the palms copy DEF-hand's scale)
+        if pb.name.startswith("DEF-"):
+            continue
+        for con in pb.constraints:
+            if getattr(con, "target", None) == rig and carrier.get(getattr(con, "subtarget", "")):
+                con.subtarget = carrier[con.subtarget]
+    for ours, def_name in owner.items():
+        con = rig.pose.bones[def_name].constraints.new("ARMATURE")
         con.name = "Follow deform rig"
         tgt = con.targets.new()
         tgt.target, tgt.subtarget, tgt.weight = arm_obj, ours, 1.0
@@ -201,8 +265,9 @@ def add_rigify_controls(character, arm_obj, mesh_obj, context):
         coll.objects.link(rig)
     rig.name = f"{arm_obj.name} Rig"
     rig[DEFORM_RIG_PROP] = arm_obj.name
-    mapping = _carry_weights(mesh_obj, character, rig)
-    _follow_deform_rig(rig, arm_obj, mapping)
+    owner, extra = _plan(character, rig)
+    _follow_deform_rig(rig, arm_obj, owner, extra)
+    _carry_weights(mesh_obj, character, owner)
     mesh_obj.modifiers["Armature"].object = rig
     metarig.hide_set(True)
     metarig.hide_render = True
