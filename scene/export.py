@@ -80,6 +80,29 @@ def _bone_names(armature, naming):
             bones[new].name = old
 
 
+@contextmanager
+def _other_armatures_set_aside(context, keep):
+    """Take the scene's other armatures (a Rigify control rig and its metarig) out of the scene while exporting,
+    then put them back where they were, hidden as they were. Blender's glTF exporter keeps every armature
+    object as a node, and so the skinned mesh under it (the validator's NODE_SKINNED_MESH_NON_ROOT), as soon as
+    any armature in the scene, selected or not, has more than one root bone: a Rigify rig has dozens."""
+    scene = context.scene
+    colls = [scene.collection] + list(scene.collection.children_recursive)
+    aside = []
+    for ob in [o for o in scene.objects if o.type == "ARMATURE" and o is not keep]:
+        aside.append((ob, [c for c in colls if ob.name in c.objects], ob.hide_get()))
+    for ob, where, _ in aside:
+        for c in where:
+            c.objects.unlink(ob)
+    try:
+        yield
+    finally:
+        for ob, where, hidden in aside:
+            for c in where:
+                c.objects.link(ob)
+            ob.hide_set(hidden)
+
+
 def _select_only(context, objs):
     for ob in context.view_layer.objects:
         ob.select_set(False)
@@ -120,7 +143,8 @@ def _run_exporter(file_format, exporter, path, **kwargs):
 def export_glb(context, armature, mesh, path, bone_names="builtin"):
     """``path`` (.glb) with the skinned mesh, its texture and every NLA track as an animation."""
     check_writable(path)
-    with deforming_with(mesh, armature), _pose_kept(armature), _bone_names(armature, bone_names):
+    with deforming_with(mesh, armature), _other_armatures_set_aside(context, armature), _pose_kept(armature), \
+            _bone_names(armature, bone_names):
         _select_only(context, [armature, mesh])
         return _run_exporter(
             "glTF", bpy.ops.export_scene.gltf, path, export_format="GLB", use_selection=True, export_skins=True,
