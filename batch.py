@@ -84,6 +84,8 @@ def parse_args(argv):
                     help="put every --mocap clip at frame 1 (for blending) instead of one after another")
     ap.add_argument("--bone-names", default="builtin", choices=("builtin", "mixamo"),
                     help="bone names in the .glb/.fbx: the built-in ones, or Mixamo's (mixamorig:Hips, ...)")
+    ap.add_argument("--rig", default="plain", choices=("plain", "rigify"),
+                    help="the deform skeleton only, or Rigify controls (IK/FK) bound on top of it")
     ap.add_argument("--path", default="auto", choices=("auto", "builtin", "learned"))
     ap.add_argument("--texture", type=int, default=2048, choices=(1024, 2048, 4096))
     ap.add_argument("--faces", type=int, default=40000, help="target face count of the mesh")
@@ -297,7 +299,8 @@ def process_photo(pkg, photo, args, out_root):
                                                      photo_pose=args.photo_pose,
                                                      preview_picture=not args.no_preview,
                                                      preview_video=args.preview_video,
-                                                     mocap_stack=args.stack, bone_names=args.bone_names)
+                                                     mocap_stack=args.stack, bone_names=args.bone_names,
+                                                     rig=args.rig)
         report["seconds"]["Building and exporting"] = round(time.perf_counter() - t0, 3)
         report["total_seconds"] = round(sum(report["seconds"].values()), 3)
         report["warnings"] += warnings

@@ -58,12 +58,16 @@ class CHARPHOTO_OT_add_character(JobOperator, ImportHelper):
         ("learned", "Learned", "PIFu + HMR models from the preferences' models folder")], default="auto")
     apply_photo_pose: BoolProperty(name="Apply photo pose", default=False,
                                    description="Leave the character standing as in the photo")
+    rigify_controls: BoolProperty(name="Rigify Controls", default=False,
+                                  description="Bind Blender's Rigify controls (IK/FK limbs, torso, fingers) on top "
+                                              "of the deform skeleton; mocap keeps playing through them")
     mocap_files: StringProperty(name="Mocap (BVH)", default="",
                                 description="BVH files to apply as NLA strips, separated by ';'")
 
     def draw(self, context):
         layout = self.layout
-        for prop in ("texture_size", "target_faces", "rest_pose", "path", "apply_photo_pose", "mocap_files"):
+        for prop in ("texture_size", "target_faces", "rest_pose", "path", "apply_photo_pose", "rigify_controls",
+                     "mocap_files"):
             layout.prop(self, prop)
 
     def run(self, context):
@@ -86,7 +90,7 @@ class CHARPHOTO_OT_add_character(JobOperator, ImportHelper):
         objs, warnings = add_character_to_scene(
             result.character, context, photo_path=bpy.path.abspath(self.filepath),
             location=context.scene.cursor.location.copy(), photo_pose=self.apply_photo_pose,
-            mocap=mocap_paths(self.mocap_files))
+            mocap=mocap_paths(self.mocap_files), rig="rigify" if self.rigify_controls else "plain")
         for w in list(result.report.get("warnings", [])) + warnings:
             self.report({"WARNING"}, w)
         verdict = (result.report.get("quality") or {}).get("verdict", "not checked")

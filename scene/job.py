@@ -8,7 +8,7 @@ from . import assemble, export, preview
 
 
 def build_and_export(character, out_dir, formats, mocap=(), photo_pose=False, preview_picture=True,
-                     preview_video=False, mocap_stack=False, bone_names="builtin"):
+                     preview_video=False, mocap_stack=False, bone_names="builtin", rig="plain"):
     """Build ``character`` in an empty scene and write the requested files into ``out_dir``.
 
     Returns (file names written, warnings). The texture is also saved as ``<name>_texture.png``
@@ -19,7 +19,7 @@ def build_and_export(character, out_dir, formats, mocap=(), photo_pose=False, pr
     photo = character.metadata.get("photo")
     objs, warnings = assemble.add_character_to_scene(character, context, photo_path=photo, location=(0, 0, 0),
                                                      photo_pose=photo_pose, mocap=list(mocap),
-                                                     mocap_stack=mocap_stack)
+                                                     mocap_stack=mocap_stack, rig=rig)
     files = []
     tex = assemble.save_texture(objs, os.path.join(out_dir, f"{character.name}_texture.png"))
     if tex:

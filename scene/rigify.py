@@ -17,7 +17,7 @@ from contextlib import contextmanager
 import bpy
 import numpy as np
 
-DEFORM_RIG_PROP = "charphoto_deform_rig"  # on the control rig: the deform armature's name
+from .selection import DEFORM_RIG_PROP  # on the control rig: the deform armature's name
 MOCAP_PROP = "follow_deform_rig"         # on the control rig: the DEF bones' Armature-constraint influence
 # The heel bone (Rigify's foot roll pivot), from the ankle joint: metres below, behind, and half its width.
 HEEL_BELOW_ANKLE_M, HEEL_BACK_M, HEEL_HALF_WIDTH_M = 0.06, 0.03, 0.04

@@ -2,6 +2,7 @@
 extension's enable stays light: the scene builders load when an operator runs)."""
 
 CHARACTER_PROP = "charphoto_joint_names"  # set by scene/build.py on every character armature
+DEFORM_RIG_PROP = "charphoto_deform_rig"  # set by scene/rigify.py on a control rig: its deform armature's name
 
 
 def find_character(context):
@@ -10,6 +11,8 @@ def find_character(context):
     if ob is None:
         return None, None
     arm = ob if ob.type == "ARMATURE" else ob.parent if ob.parent and ob.parent.type == "ARMATURE" else None
+    if arm is not None and DEFORM_RIG_PROP in arm:  # a Rigify control rig: its character's deform armature
+        arm = context.scene.objects.get(arm[DEFORM_RIG_PROP])
     if arm is None or CHARACTER_PROP not in arm:
         return None, None
     mesh = next((c for c in arm.children if c.type == "MESH"), None)

@@ -18,6 +18,8 @@ class CHARPHOTO_PT_character(bpy.types.Panel):
         if arm is None:
             layout.label(text="Select a character, or:")
             layout.operator("charphoto.add_character", icon="ADD")
+            layout.operator("charphoto.add_character", text="Add with Rigify Controls",
+                            icon="OUTLINER_OB_ARMATURE").rigify_controls = True
             return
         layout.label(text=arm.name, icon="OUTLINER_OB_ARMATURE")
         ad = arm.animation_data

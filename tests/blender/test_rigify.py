@@ -141,3 +141,24 @@ def test_rigify_character_exports_pass_the_readers(addon, built, tmp_path):
     out = assimp("info", fbx)
     assert "Bones" in out or "bones" in out
     assert objs.mesh.modifiers["Armature"].object is objs.control_rig  # put back after the export
+
+
+def test_batch_rig_rigify_builds_a_rigify_character(addon, built, tmp_path):
+    """``--rig rigify`` reaches the scene build (last in the module: it replaces the scene)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("charphoto_batch_rigify", Path(__file__).parents[2] / "batch.py")
+    batch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(batch)
+    base = ["blender", "--", "--input", str(tmp_path), "--output", str(tmp_path)]
+    assert batch.parse_args(base).rig == "plain"
+    args = batch.parse_args(base + ["--rig", "rigify"])
+    ch = built[0]
+    files, notes = _mod(addon, "scene.job").build_and_export(ch, str(tmp_path), ["glb"], preview_picture=False,
+                                                             rig=args.rig)
+    rigs = [ob for ob in bpy.data.objects if "charphoto_deform_rig" in ob]
+    assert len(rigs) == 1 and "hand_ik.L" in rigs[0].data.bones
+    mesh = next(ob for ob in bpy.data.objects if ob.type == "MESH" and "Armature" in ob.modifiers)
+    assert mesh.modifiers["Armature"].object is rigs[0]
+    assert validate(tmp_path / f"{ch.name}.glb")["issues"]["numWarnings"] == 0
