@@ -385,5 +385,19 @@ def main(argv=None):
         return 1
 
 
+def _exit(code):
+    """Exit with ``code``. Under the bpy Python module (tools/charphoto) without C++ static destructors: bpy 4.5
+    deadlocks in one at the exit of a process that generated a Rigify rig (``--rig rigify``); the results are
+    installed and the Python exit handlers run first. A Blender binary exits its own way."""
+    import bpy
+
+    if bpy.app.binary_path:
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    _exit(main())

@@ -80,3 +80,21 @@ def clean_scene(addon):
 
 def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(_HOME, ignore_errors=True)
+    global _EXIT_STATUS
+    _EXIT_STATUS = int(exitstatus)
+
+
+_EXIT_STATUS = 0
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """Leave without C++ static destructors: the bpy 4.5 module deadlocks in one (``~GlobalState`` waits on a
+    worker thread) at the exit of any process that generated a Rigify rig. The results are written and the
+    Python exit handlers run; the exit status is pytest's."""
+    import atexit
+
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_EXIT_STATUS)

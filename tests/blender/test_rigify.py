@@ -162,3 +162,26 @@ def test_batch_rig_rigify_builds_a_rigify_character(addon, built, tmp_path):
     mesh = next(ob for ob in bpy.data.objects if ob.type == "MESH" and "Armature" in ob.modifiers)
     assert mesh.modifiers["Armature"].object is rigs[0]
     assert validate(tmp_path / f"{ch.name}.glb")["issues"]["numWarnings"] == 0
+
+
+def test_the_headless_batch_with_rig_rigify_builds_and_exits(rendered_photos, tmp_path):
+    """The whole batch on a photo, as a user runs it (tools/charphoto, the bpy module): it builds the Rigify
+    character and the process exits. bpy 4.5 deadlocked at exit after a Rigify generation; batch.py leaves
+    without C++ static destructors under the module."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    item = next(i for i in rendered_photos if i["name"] == "a_pose_average")
+    env = dict(os.environ, CHARPHOTO_PYTHON=sys.executable)
+    proc = subprocess.run([str(root / "tools" / "charphoto"), "--input", item["photo"], "--output", tmp_path / "out",
+                           "--format", "glb", "--texture", "1024", "--faces", "8000", "--no-preview", "--rig",
+                           "rigify"], capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    stem = Path(item["photo"]).stem
+    assert (tmp_path / "out" / stem / f"{stem}.glb").is_file()
+    report = json.loads((tmp_path / "out" / stem / "report.json").read_text())
+    assert validate(tmp_path / "out" / stem / f"{stem}.glb")["issues"]["numWarnings"] == 0
+    assert report["bones"] > 0
