@@ -74,18 +74,27 @@ def test_the_generated_rig_has_ik_and_fk_limbs_and_deforms_the_mesh(addon, built
     assert np.abs(_verts(addon, objs.mesh) - _mod(addon, "scene.axes").to_blender(ch.rest_verts)).max() < 1e-4
 
 
-def test_moving_the_ik_hand_moves_the_hand_and_not_the_feet(addon, built):
-    ch, objs, _ = built
+def _displacement(addon, objs, ik_fk, bone, attr, value):
+    """Each vertex's displacement at frame 0 with the left arm switched to IK (0) or FK (1) and one control's
+    ``attr`` set to ``value``; the control and the switch are put back."""
     rig = objs.control_rig
     bpy.context.scene.frame_set(0)
     rest = _verts(addon, objs.mesh)
-    rig.pose.bones["upper_arm_parent.L"]["IK_FK"] = 0.0  # IK
-    ctl = rig.pose.bones["hand_ik.L"]
-    ctl.location = (0.0, 0.1, 0.0)
+    switch, pb = rig.pose.bones["upper_arm_parent.L"], rig.pose.bones[bone]
+    pb.rotation_mode = "XYZ"
+    old, old_switch = tuple(getattr(pb, attr)), switch["IK_FK"]
+    switch["IK_FK"] = ik_fk
+    setattr(pb, attr, value)
     try:
-        moved = np.linalg.norm(_verts(addon, objs.mesh) - rest, axis=1)
+        return np.linalg.norm(_verts(addon, objs.mesh) - rest, axis=1)
     finally:
-        ctl.location = (0.0, 0.0, 0.0)
+        setattr(pb, attr, old)
+        switch["IK_FK"] = old_switch
+
+
+def test_moving_the_ik_hand_moves_the_hand_and_not_the_feet(addon, built):
+    ch, objs, _ = built
+    moved = _displacement(addon, objs, 0.0, "hand_ik.L", "location", (0.0, 0.1, 0.0))
     hand = _rows(ch, ["wrist.L"])
     feet = _rows(ch, ["foot.L", "foot.R"] + [n for n in ch.joint_names if n.startswith("toe")])
     print(f"IK hand moved 10 cm: hand vertices move {np.median(moved[hand]) * 100:.1f} cm (median), "
@@ -95,18 +104,7 @@ def test_moving_the_ik_hand_moves_the_hand_and_not_the_feet(addon, built):
 
 def test_fk_controls_move_the_forearm(addon, built):
     ch, objs, _ = built
-    rig = objs.control_rig
-    bpy.context.scene.frame_set(0)
-    rest = _verts(addon, objs.mesh)
-    rig.pose.bones["upper_arm_parent.L"]["IK_FK"] = 1.0  # FK
-    pb = rig.pose.bones["forearm_fk.L"]
-    pb.rotation_mode = "XYZ"
-    pb.rotation_euler = (np.radians(40.0), 0.0, 0.0)
-    try:
-        moved = np.linalg.norm(_verts(addon, objs.mesh) - rest, axis=1)
-    finally:
-        pb.rotation_euler = (0.0, 0.0, 0.0)
-        rig.pose.bones["upper_arm_parent.L"]["IK_FK"] = 0.0
+    moved = _displacement(addon, objs, 1.0, "forearm_fk.L", "rotation_euler", (np.radians(40.0), 0.0, 0.0))
     print(f"FK forearm 40 degrees: hand vertices move {np.median(moved[_rows(ch, ['wrist.L'])]) * 100:.1f} cm")
     assert np.median(moved[_rows(ch, ["wrist.L"])]) > 0.05
     assert moved[_rows(ch, ["upperarm01.R", "wrist.R"])].max() < 1e-5
