@@ -48,6 +48,11 @@ LIMITS = {
     # of tools/ratings_i29.md that differ (sith_011 fix-up, tfjs_frisbee reject), features recomputed by this
     # code; the thresholds chosen on all 34, rounded. Held out: leave-one-out 28 of 34 (82 %), 5-fold 28 of 34;
     # no reject called good, no keep called poor (short of the 85 % aim).
+    # Rechecked on 34 fresh captures of main 9ff817c (after the texture labelling): the same 28/34 held out, chosen
+    # 14.2 and 66.0. Made robust to a misregistered hand (i29c), it does worse held out, for the hands' ΔE is as high
+    # on rated keeps (24–42) as on fix-ups: the closest photo colour within the fit's registration error (1.6 % of
+    # the height) 20/34 LOO; only faces whose part covers a disc of that radius round them 27/34 LOO, 23/34 5-fold;
+    # the hands left out 25/34. Kept as it is.
     "front_colour_de": ("max", 13.9, None),  # a seen part's texture this far (median Lab ΔE) from the photo: fix-up
     "facing_deg": ("max", None, 66.0),       # turned further than this from the camera (side/back view): reject
 }
@@ -63,6 +68,10 @@ ADVISORY = {
     "back_excess_pct": ("max", 8.0),
     # the face's colour shift from the photo, less the body's (ΔE); by hand between the rated keeps (0.7–13.5 at
     # i29, but sith_010 25) and a face 40 % darker and greyer (the test's, 23); icon_028009's hair-capped face: 63
+    # (i29c: the cheeks' texture against the photo's face skin, and the unseen sides of the face against the photo's
+    # colours below the eyes, were tried for the grey-green face of a rated fix-up: they flagged keeps (up to 64 % and
+    # 83 % of their face) and not it (7 %, 0 %), for its fill's colour is the photo's grey scarf and beard, and long
+    # hair fills a keep's cheeks; not added)
     "face_colour_de": ("max", 18.0),
     "skin_hue_off_deg": ("max", 25.0),    # outside the 25–75° band skin of any tone falls in under white light
     "legs_split_pct": ("max", 20.0),      # a fifth of the legs' length split where the photo joins them
