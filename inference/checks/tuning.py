@@ -51,8 +51,8 @@ LIMITS = {
     # Rechecked on 34 fresh captures of main 9ff817c (after the texture labelling): the same 28/34 held out, chosen
     # 14.2 and 66.0. Made robust to a misregistered hand (i29c), it does worse held out, for the hands' ΔE is as high
     # on rated keeps (24–42) as on fix-ups: the closest photo colour within the fit's registration error (1.6 % of
-    # the height) 20/34 LOO; only faces whose part covers a disc of that radius round them 27/34 LOO, 23/34 5-fold;
-    # the hands left out 25/34. Kept as it is.
+    # the height) 20/34 LOO; only faces whose part covers a disc of that radius round them 27/34 LOO, 23/34 5-fold
+    # (of 1 px: 25, 24); the hands left out 25/34. Kept as it is.
     "front_colour_de": ("max", 13.9, None),  # a seen part's texture this far (median Lab ΔE) from the photo: fix-up
     "facing_deg": ("max", None, 66.0),       # turned further than this from the camera (side/back view): reject
 }
