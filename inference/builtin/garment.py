@@ -29,10 +29,10 @@ import numpy as np
 from ...rigging.body.parts import PARTS
 from ...geometry.camera import project
 from .tuning import (BRIDGE_FILL, BRIDGE_START_MAX, DEPTH_MARGIN, ENVELOPE_M, FLARE_FRAC, FLARE_TOL, GAP_START_FRAC,
-                     GARMENT_DEPTH_RATIO, HEM_NARROWING, HEM_PROBE, HEM_PROBE_MIN_ROWS, KNEE_FRAC, MIN_BRIDGED,
-                     MIN_GAP_PX, MIN_GARMENT_ROWS, MIN_LEG_FRAC, OPEN_FILL, PELVIS_FADE, PROFILE_SMOOTH_DIV,
-                     PROFILE_SMOOTH_MIN, REST_RADIUS, ROW_SPACING_M, ROWS, SEGMENTS, SIDE_BLEND, SMOOTH_K, UNSEEN_MAX,
-                     WAIST_ABOVE_FRAC, WAIST_RING_T, WAIST_TUCK)
+                     GARMENT_DEPTH_RATIO, HEM_NARROWING, HEM_PROBE, HEM_PROBE_MIN_ROWS, HEM_STEP, HEM_STEP_SPAN,
+                     KNEE_FRAC, MIN_BRIDGED, MIN_GAP_PX, MIN_GARMENT_ROWS, MIN_LEG_FRAC, OPEN_FILL, PELVIS_FADE,
+                     PROFILE_SMOOTH_DIV, PROFILE_SMOOTH_MIN, REST_RADIUS, ROWS, ROW_SPACING_M, SEGMENTS, SIDE_BLEND,
+                     SMOOTH_K, STEP_MAX, UNSEEN_MAX, WAIST_ABOVE_FRAC, WAIST_RING_T, WAIST_TUCK)
 
 _LEFT = tuple(PARTS.index(p) for p in ("upperleg.L", "lowerleg.L", "foot.L"))
 _RIGHT = tuple(PARTS.index(p) for p in ("upperleg.R", "lowerleg.R", "foot.R"))
@@ -114,6 +114,31 @@ def _flare_end(known, filled, flare, person_px, leg_px):
     return stop
 
 
+def _step_end(known, filled, width, leg_px, last):
+    """A tight garment over legs that touch below it (hands on the hips, knees together) bridges the legs past its hem,
+    so the bridge never ends in one. Its hem is then a step: where, with the legs nowhere seen apart above, the
+    outline (its own, no arm) drops to ``HEM_STEP`` of its width or less within ``HEM_STEP_SPAN`` of the legs' height.
+    Legs taper (thighs to knees, calves to ankles) far more gently over so short a span. The row just below the
+    step, or None; ``last``: the lowest row a hem may be found at."""
+    from scipy.ndimage import median_filter
+
+    s = max(HEM_PROBE_MIN_ROWS, int(round(HEM_STEP_SPAN * leg_px)))
+    open_rows = np.nonzero(known & (filled < OPEN_FILL))[0]
+    last = min(last, int(open_rows[0]) if len(open_rows) else len(width), len(width) - s - 1)
+    first = max(s, int(np.ceil(MIN_BRIDGED * leg_px)))
+    if last <= first:
+        return None
+    w = median_filter(width, size=3, mode="nearest")       # one ragged row of the mask is no step
+    r = np.arange(first, last)
+    hit = np.nonzero(w[r + s] < HEM_STEP * w[r - s])[0]
+    if not len(hit):
+        return None
+    r0 = int(r[hit[0]])
+    # the hem: the steepest drop across the step
+    seg = w[r0 - s:r0 + s + 1]
+    return r0 - s + int(np.argmax(seg[:-1] - seg[1:])) + 1
+
+
 def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, camera, person_px):
     """The loose lower garment in the photo, or None. ``labels``: the body's part index per working-raster pixel
     (-1 empty); ``owner``: body_parts.owner_map; ``mask``/``camera``: the working raster's."""
@@ -165,8 +190,12 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     lo, hi = _runs_from(person, centre)
     width = np.where(lo >= 0, hi - lo, 0).astype(np.float64)
     flare = np.where((lo >= 0) & legs.any(1), np.minimum(leg_lo - lo, hi - leg_hi), -W).astype(np.float64)
+    # the outline of the trunk and legs alone: arms and hands on the hips or at the sides end in steps of their own
+    own = mask[rows] & ~np.isin(owner[rows], _ARMS) & ~np.isin(labels[rows], _ARMS)
+    olo, ohi = _runs_from(own, centre)
+    own_width = np.where(olo >= 0, ohi - olo, 0).astype(np.float64)
     # a bridge between the legs, else (legs overlapping in the view: walking, turned) an outline flaring beyond them;
-    # either must end in a hem
+    # either must end in a hem; else a tight garment's step over legs that touch below it
     stop = None
     knee_row = int(np.searchsorted(rows, y_hip + BRIDGE_START_MAX * leg_px))
     for end in (_bridge_end(known, bridged, filled, leg_px, knee_row),
@@ -174,6 +203,8 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
         if end is not None and _ends_in_hem(width, end, leg_px):
             stop = end
             break
+    if stop is None:
+        stop = _step_end(known, filled, own_width, leg_px, int(np.searchsorted(rows, y_hip + STEP_MAX * leg_px)))
     if stop is None:
         return None
     end = stop - 1
@@ -187,10 +218,11 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     n_rows = end + 1
     ys = np.concatenate([np.arange(top, r0), rows[:n_rows]]).astype(np.float64)
     # rows between the waist and the first garment row: the person's own outline there (hips and waist), at most as
-    # wide as the first garment row
+    # wide as the first garment row. A hand on the hip hides the outline: its rendered pixels count as the person's
+    # (as in the garment's rows), else the waist would pinch in at the hands and stand out as a ledge below them
     pre = r0 - top
     wrows = np.arange(top, r0)
-    wperson = mask[wrows] & ~(np.isin(owner[wrows], _ARMS) | np.isin(labels[wrows], _ARMS))
+    wperson = mask[wrows] & ~(np.isin(owner[wrows], _ARMS) & (labels[wrows] < 0))
     wlo, whi = _runs_from(wperson, np.full(pre, centre[0]))
     wlo = np.where(wlo >= 0, np.maximum(wlo, lo[0]), lo[0])
     whi = np.where(whi >= 0, np.minimum(whi, hi[0]), hi[0])
@@ -256,8 +288,9 @@ def build_garment(found, body_verts, vparts, camera):
     tq = np.interp(sq, arc, (ys - ys[0]) / max(ys[-1] - ys[0], 1.0))
     yq = np.interp(sq, arc, ys + 0.5)
     xc, rx, zc, rz = (np.interp(sq, arc, x) for x in (xc, rx, zc, rz))
-    # the waist ring tucks inside the hips
-    tuck = np.where(tq < WAIST_RING_T, WAIST_TUCK, 1.0)
+    # the waist ring tucks inside the hips, easing out smoothly over the band (a step would be a ledge round it)
+    e = np.clip(tq / WAIST_RING_T, 0.0, 1.0)
+    tuck = WAIST_TUCK + (1.0 - WAIST_TUCK) * e * e * (3 - 2 * e)
     rx, rz = rx * tuck, rz * tuck
     a = np.linspace(0.0, 2 * np.pi, SEGMENTS, endpoint=False)
     # each ring lies in the plane through the camera and its photo row; its left and right ends at the legs' depth

@@ -83,6 +83,11 @@ BRIDGE_START_MAX = 0.55   # a bridge that only begins below the knees is calves 
                           # (a false mini-skirt over jeans, 334603c)
 FLARE_FRAC = 0.03         # where the legs overlap in the view: an outline reaching this far beyond both legs…
 FLARE_TOL = 0.005         # …(and nowhere more than this inside them; fractions of the height) is a garment
+HEM_STEP = 0.8            # a tight garment's hem over legs that touch below it: the outline drops to this fraction
+                          # of its width or less …
+HEM_STEP_SPAN = 0.025     # … within twice this (fraction of hip-to-ankle); the legs' own taper there stays above
+                          # 0.9 (calves to ankles, the trousers render); by hand (issue 27)
+STEP_MAX = 0.9            # … found no lower than this (fraction of hip-to-ankle below the hips): the feet step too
 MIN_GAP_PX = 3            # narrower gaps say nothing (legs together)
 HEM_NARROWING = 0.92      # below the knees, an outline this much narrower than above it is past the hem
 MIN_LEG_FRAC = 0.15       # legs shorter than this fraction of the person's height in the photo: no garment search
@@ -100,7 +105,7 @@ PROFILE_SMOOTH_MIN = 2    # … and at least this many
 ROWS = 12                 # at least this many rings…
 ROW_SPACING_M = 0.02      # …and at most this far apart (along the profile's arc, 334603c: no 17 cm edges)
 SEGMENTS = 72             # vertices per ring; chosen by hand
-WAIST_RING_T = 0.08       # rings above this fraction of the garment's length are tucked (``WAIST_TUCK``)
+WAIST_RING_T = 0.08       # the rings ease out of the tuck (``WAIST_TUCK``) over this fraction of the garment's length
 WAIST_TUCK = 0.9          # the top ring's size relative to the hips there (tucked inside the body surface)
 PELVIS_FADE = 0.5         # fraction of the garment's length over which the weight moves from the pelvis to the thighs
 SIDE_BLEND = 2.5          # half-width (in hip half-widths) of the blend between the two thighs across the middle
