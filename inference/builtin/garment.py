@@ -114,12 +114,28 @@ def _flare_end(known, filled, flare, person_px, leg_px):
     return stop
 
 
-def _step_end(known, filled, width, leg_px, last):
+def _beside_arms(end, own_end):
+    """One side of the garment's outline, row by row, with the rows where an arm touches it (a hand hanging beside a
+    skirt or resting in front of a coat: the outline with the arm's pixels differs from the one without) taken from
+    the rows above and below instead. A hanging garment's outline is smooth; the arm's would be a bulge round the
+    skirt where the hands are and a pinch below them, which the rings copy as a ledge."""
+    end = np.asarray(end, dtype=np.float64).copy()
+    good = (end >= 0) & (end == own_end)
+    if good.sum() >= 2 and not good.all():
+        idx = np.arange(len(end))
+        end[~good] = np.interp(idx[~good], idx[good], end[good])
+    return end
+
+
+def _step_end(known, filled, width, stray, leg_px, last):
     """A tight garment over legs that touch below it (hands on the hips, knees together) bridges the legs past its hem,
     so the bridge never ends in one. Its hem is then a step: where, with the legs nowhere seen apart above, the
-    outline (its own, no arm) drops to ``HEM_STEP`` of its width or less within ``HEM_STEP_SPAN`` of the legs' height.
-    Legs taper (thighs to knees, calves to ankles) far more gently over so short a span. The row just below the
-    step, or None; ``last``: the lowest row a hem may be found at."""
+    outline (its own, no arm) drops to ``HEM_STEP`` of its width or less within ``HEM_STEP_SPAN`` of the legs' height,
+    with no more than the step's size of the person left outside the narrower outline (``stray``: a row's person
+    pixels outside its outline): where the legs part below the crotch the run round their middle shrinks to one leg,
+    the other leg beside it. Legs taper (thighs to knees, calves to
+    ankles) far more gently over so short a span. The row just below the step, or None; ``last``: the lowest row a
+    hem may be found at."""
     from scipy.ndimage import median_filter
 
     s = max(HEM_PROBE_MIN_ROWS, int(round(HEM_STEP_SPAN * leg_px)))
@@ -130,7 +146,7 @@ def _step_end(known, filled, width, leg_px, last):
         return None
     w = median_filter(width, size=3, mode="nearest")       # one ragged row of the mask is no step
     r = np.arange(first, last)
-    hit = np.nonzero(w[r + s] < HEM_STEP * w[r - s])[0]
+    hit = np.nonzero((w[r + s] < HEM_STEP * w[r - s]) & (stray[r + s] < (1 - HEM_STEP) * w[r - s]))[0]
     if not len(hit):
         return None
     r0 = int(r[hit[0]])
@@ -194,6 +210,7 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     own = mask[rows] & ~np.isin(owner[rows], _ARMS) & ~np.isin(labels[rows], _ARMS)
     olo, ohi = _runs_from(own, centre)
     own_width = np.where(olo >= 0, ohi - olo, 0).astype(np.float64)
+    own_stray = own.sum(1) - np.where(olo >= 0, ohi - olo + 1, 0)
     # a bridge between the legs, else (legs overlapping in the view: walking, turned) an outline flaring beyond them;
     # either must end in a hem; else a tight garment's step over legs that touch below it
     stop = None
@@ -204,7 +221,8 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
             stop = end
             break
     if stop is None:
-        stop = _step_end(known, filled, own_width, leg_px, int(np.searchsorted(rows, y_hip + STEP_MAX * leg_px)))
+        stop = _step_end(known, filled, own_width, own_stray, leg_px,
+                          int(np.searchsorted(rows, y_hip + STEP_MAX * leg_px)))
     if stop is None:
         return None
     end = stop - 1
@@ -216,6 +234,7 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
         end = max(int(narrow[0]) - 1, 0)
     top = max(0, int(round(y_hip - WAIST_ABOVE_FRAC * leg_px)))
     n_rows = end + 1
+    lo, hi = _beside_arms(lo[:n_rows], olo[:n_rows]), _beside_arms(hi[:n_rows], ohi[:n_rows])
     ys = np.concatenate([np.arange(top, r0), rows[:n_rows]]).astype(np.float64)
     # rows between the waist and the first garment row: the person's own outline there (hips and waist), at most as
     # wide as the first garment row. A hand on the hip hides the outline: its rendered pixels count as the person's
