@@ -226,10 +226,13 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     if stop is None:
         return None
     end = stop - 1
-    # a floor-length garment stops where its outline narrows sharply below the knees (the shoes under the hem)
+    # a floor-length garment stops where its outline narrows sharply below the knees (the shoes under the hem), but
+    # not while, above the ankles, it still fills the gap between the legs: a skirt held out by a wide stance hangs
+    # lowest in the middle, its outline narrowing as its sides' hem rises with the legs
     run_max = np.maximum.accumulate(width)
     knee = np.searchsorted(rows, y_hip + KNEE_FRAC * leg_px)
-    narrow = np.nonzero((np.arange(len(rows)) >= knee) & (width < HEM_NARROWING * run_max))[0]
+    held_out = bridged & (rows < y_hip + STEP_MAX * leg_px)
+    narrow = np.nonzero((np.arange(len(rows)) >= knee) & (width < HEM_NARROWING * run_max) & ~held_out)[0]
     if len(narrow) and narrow[0] - 1 < end:
         end = max(int(narrow[0]) - 1, 0)
     top = max(0, int(round(y_hip - WAIST_ABOVE_FRAC * leg_px)))

@@ -87,7 +87,8 @@ HEM_STEP = 0.8            # a tight garment's hem over legs that touch below it:
                           # of its width or less …
 HEM_STEP_SPAN = 0.025     # … within twice this (fraction of hip-to-ankle); the legs' own taper there stays above
                           # 0.9 (calves to ankles, the trousers render); by hand (issue 27)
-STEP_MAX = 0.9            # … found no lower than this (fraction of hip-to-ankle below the hips): the feet step too
+STEP_MAX = 0.9            # … found no lower than this (fraction of hip-to-ankle below the hips): the feet step too;
+                          # above it a garment that fills the legs' gap is not cut by HEM_NARROWING (issue 27)
 MIN_GAP_PX = 3            # narrower gaps say nothing (legs together)
 HEM_NARROWING = 0.92      # below the knees, an outline this much narrower than above it is past the hem
 MIN_LEG_FRAC = 0.15       # legs shorter than this fraction of the person's height in the photo: no garment search
