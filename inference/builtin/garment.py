@@ -9,11 +9,14 @@ cannot be one of them. Instead:
    hip-to-ankle height, from the first rows where the legs part (through short stretches where they touch). Where
    the legs overlap in the view (walking, turned) the outline flaring beyond both of them from just below the hips
    says the same. Either way the garment ends in a hem: the person ends (floor length) or the outline narrows below
-   it. Legs held together, or baggy trousers touching, fail one of these.
+   it. Legs held together, or baggy trousers touching, fail one of these. A tight dress over legs that touch below
+   it (hands on the hips, knees together) bridges them past its hem; its hem is then a step where the outline,
+   arms left out, drops sharply with no leg left beside it (legs parting at the crotch are no hem).
 2. Built: one ring of vertices per row of the photo from the waist to the hem. Each ring is an ellipse in the camera
    frame whose left and right ends project exactly onto the garment's outline in that row (the person pixels of the
    trunk, not of an arm hanging beside it) and whose depth is the legs' depth, grown in proportion to how far the
-   outline flares beyond them (``GARMENT_DEPTH_RATIO``). Open at the waist (tucked inside the hips) and at the hem.
+   outline flares beyond them (``GARMENT_DEPTH_RATIO``). Where an arm touches the outline (hands beside a skirt)
+   the ring's end comes from the rows above and below. Open at the waist (tucked inside the hips) and at the hem.
 3. Skinned: the waist follows the pelvis (``root``); lower down the weight moves onto the thighs, split by each
    vertex's side of the body with a smooth blend across the middle, so walking moves the garment without tearing
    it or stretching it through the legs.
