@@ -74,6 +74,35 @@ def garment_numbers(item, rec, ch):
     return chamfer, hem, worst
 
 
+def test_a_tight_dress_is_found_on_the_first_fit_with_its_hem_where_the_photo_shows_it(cases):
+    """The garment search on the first fit (before the limbs are refined), where the tight dress's bridge between
+    the fitted legs runs on past its hem down to the touching ankles (as on pshuman_3930, where the refined fit does
+    no better): the hem's step finds it, and its lowest row lies within 3 cm of the true hem's lowest point in the
+    photo (the render's posed cloth projected by the true camera)."""
+    from character_from_photo.inference.builtin import fit as body_fit, garment, surface
+    from character_from_photo.inference.builtin.path import vertex_parts
+    from character_from_photo.rigging.body.anny import load_anny
+
+    item, rec, _ = cases["tight_dress_hands_on_hips"]
+    model = load_anny()
+    photo = load_photo(item["photo"])
+    person = detect_person(photo)
+    fit = body_fit.fit_body(person, model, {})
+    labels, owner, cam, m, person_px = surface.part_layout(fit.verts, fit.faces, vertex_parts(model),
+                                                           np.asarray(person.mask, bool), fit.camera)
+    found = garment.find_lower_garment(fit.verts, fit.joints, model.joint_names, labels, owner, m, cam, person_px)
+    assert found is not None, "the tight dress over touching legs was not found"
+    c = item["camera"]
+    cloth = item["verts"][item["body_vertex_count"]:]
+    X = cloth @ np.asarray(c["R"]).T + np.asarray(c["t"])
+    rows = (X[:, 1] / X[:, 2] * c["K"][1][1] + c["K"][1][2]) * cam["height"] / item["mask"].shape[0]
+    body = item["verts"][:item["body_vertex_count"]]
+    metre_px = person_px / np.ptp(body[:, 1])
+    hem = found["ys"][-1] + 1.0                      # the lowest garment row's bottom edge
+    assert abs(hem - rows.max()) <= 0.03 * metre_px, \
+        f"hem row {hem:.1f} against the true {rows.max():.1f} ({100 * (hem - rows.max()) / metre_px:+.1f} cm)"
+
+
 def test_every_skirt_is_found_and_trousers_stay_legs(cases):
     for name, (item, rec, _) in cases.items():
         assert (rec.garment is not None) == (name in SKIRTS), f"{name}: garment found {rec.garment is not None}"
