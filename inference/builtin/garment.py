@@ -134,9 +134,9 @@ def _step_end(known, filled, width, stray, leg_px, last):
     """A tight garment over legs that touch below it (hands on the hips, knees together) bridges the legs past its hem,
     so the bridge never ends in one. Its hem is then a step: where, with the legs nowhere seen apart above, the
     outline (its own, no arm) drops to ``HEM_STEP`` of its width or less within ``HEM_STEP_SPAN`` of the legs' height,
-    with no more than the step's size of the person left outside the narrower outline (``stray``: a row's person
-    pixels outside its outline): where the legs part below the crotch the run round their middle shrinks to one leg,
-    the other leg beside it. Legs taper (thighs to knees, calves to
+    with next to nothing of the person left outside the narrower outline (``stray``: a row's person pixels outside
+    its outline; under a hem the legs touch, as one run): where the legs part below the crotch the run round their
+    middle shrinks to one leg, the other leg beside it. Legs taper (thighs to knees, calves to
     ankles) far more gently over so short a span. The row just below the step, or None; ``last``: the lowest row a
     hem may be found at."""
     from scipy.ndimage import median_filter
@@ -149,7 +149,7 @@ def _step_end(known, filled, width, stray, leg_px, last):
         return None
     w = median_filter(width, size=3, mode="nearest")       # one ragged row of the mask is no step
     r = np.arange(first, last)
-    hit = np.nonzero((w[r + s] < HEM_STEP * w[r - s]) & (stray[r + s] < (1 - HEM_STEP) * w[r - s]))[0]
+    hit = np.nonzero((w[r + s] < HEM_STEP * w[r - s]) & (stray[r + s] < (1 - HEM_STEP) * w[r + s]))[0]
     if not len(hit):
         return None
     r0 = int(r[hit[0]])
