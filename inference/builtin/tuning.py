@@ -84,9 +84,9 @@ BRIDGE_START_MAX = 0.55   # a bridge that only begins below the knees is calves 
 FLARE_FRAC = 0.03         # where the legs overlap in the view: an outline reaching this far beyond both legs…
 FLARE_TOL = 0.005         # …(and nowhere more than this inside them; fractions of the height) is a garment
 HEM_STEP = 0.8            # a tight garment's hem over legs that touch below it: the outline drops to this fraction
-                          # of its width or less …
-HEM_STEP_SPAN = 0.025     # … within twice this (fraction of hip-to-ankle); the legs' own taper there stays above
-                          # 0.9 (calves to ankles, the trousers render); by hand (issue 27)
+                          # of its width or less (pshuman_3930 ~0.64, the tight-dress render ~0.4) …
+HEM_STEP_SPAN = 0.0125    # … within twice this (fraction of hip-to-ankle): crossed calves in trousers taper to 0.71
+                          # over twice 0.025 but ~0.87 over twice this (render_skirt_cases); by hand (issue 27)
 STEP_MAX = 0.9            # … found no lower than this (fraction of hip-to-ankle below the hips): the feet step too;
                           # above it a garment that fills the legs' gap is not cut by HEM_NARROWING (issue 27)
 MIN_GAP_PX = 3            # narrower gaps say nothing (legs together)
