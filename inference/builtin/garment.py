@@ -9,11 +9,14 @@ cannot be one of them. Instead:
    hip-to-ankle height, from the first rows where the legs part (through short stretches where they touch). Where
    the legs overlap in the view (walking, turned) the outline flaring beyond both of them from just below the hips
    says the same. Either way the garment ends in a hem: the person ends (floor length) or the outline narrows below
-   it. Legs held together, or baggy trousers touching, fail one of these.
+   it. Legs held together, or baggy trousers touching, fail one of these. A tight dress over legs that touch below
+   it (hands on the hips, knees together) bridges them past its hem; its hem is then a step where the outline,
+   arms left out, drops sharply with no leg left beside it (legs parting at the crotch are no hem).
 2. Built: one ring of vertices per row of the photo from the waist to the hem. Each ring is an ellipse in the camera
    frame whose left and right ends project exactly onto the garment's outline in that row (the person pixels of the
    trunk, not of an arm hanging beside it) and whose depth is the legs' depth, grown in proportion to how far the
-   outline flares beyond them (``GARMENT_DEPTH_RATIO``). Open at the waist (tucked inside the hips) and at the hem.
+   outline flares beyond them (``GARMENT_DEPTH_RATIO``). Where an arm touches the outline (hands beside a skirt)
+   the ring's end comes from the rows above and below. Open at the waist (tucked inside the hips) and at the hem.
 3. Skinned: the waist follows the pelvis (``root``); lower down the weight moves onto the thighs, split by each
    vertex's side of the body with a smooth blend across the middle, so walking moves the garment without tearing
    it or stretching it through the legs.
@@ -29,10 +32,10 @@ import numpy as np
 from ...rigging.body.parts import PARTS
 from ...geometry.camera import project
 from .tuning import (BRIDGE_FILL, BRIDGE_START_MAX, DEPTH_MARGIN, ENVELOPE_M, FLARE_FRAC, FLARE_TOL, GAP_START_FRAC,
-                     GARMENT_DEPTH_RATIO, HEM_NARROWING, HEM_PROBE, HEM_PROBE_MIN_ROWS, KNEE_FRAC, MIN_BRIDGED,
-                     MIN_GAP_PX, MIN_GARMENT_ROWS, MIN_LEG_FRAC, OPEN_FILL, PELVIS_FADE, PROFILE_SMOOTH_DIV,
-                     PROFILE_SMOOTH_MIN, REST_RADIUS, ROW_SPACING_M, ROWS, SEGMENTS, SIDE_BLEND, SMOOTH_K, UNSEEN_MAX,
-                     WAIST_ABOVE_FRAC, WAIST_RING_T, WAIST_TUCK)
+                     GARMENT_DEPTH_RATIO, HEM_NARROWING, HEM_PROBE, HEM_PROBE_MIN_ROWS, HEM_STEP, HEM_STEP_SPAN,
+                     KNEE_FRAC, MIN_BRIDGED, MIN_GAP_PX, MIN_GARMENT_ROWS, MIN_LEG_FRAC, OPEN_FILL, PELVIS_FADE,
+                     PROFILE_SMOOTH_DIV, PROFILE_SMOOTH_MIN, REST_RADIUS, ROWS, ROW_SPACING_M, SEGMENTS, SIDE_BLEND,
+                     SMOOTH_K, STEP_MAX, UNSEEN_MAX, WAIST_ABOVE_FRAC, WAIST_RING_T, WAIST_TUCK)
 
 _LEFT = tuple(PARTS.index(p) for p in ("upperleg.L", "lowerleg.L", "foot.L"))
 _RIGHT = tuple(PARTS.index(p) for p in ("upperleg.R", "lowerleg.R", "foot.R"))
@@ -114,6 +117,47 @@ def _flare_end(known, filled, flare, person_px, leg_px):
     return stop
 
 
+def _beside_arms(end, own_end):
+    """One side of the garment's outline, row by row, with the rows where an arm touches it (a hand hanging beside a
+    skirt or resting in front of a coat: the outline with the arm's pixels differs from the one without) taken from
+    the rows above and below instead. A hanging garment's outline is smooth; the arm's would be a bulge round the
+    skirt where the hands are and a pinch below them, which the rings copy as a ledge."""
+    end = np.asarray(end, dtype=np.float64).copy()
+    good = (end >= 0) & (end == own_end)
+    if good.sum() >= 2 and not good.all():
+        idx = np.arange(len(end))
+        end[~good] = np.interp(idx[~good], idx[good], end[good])
+    return end
+
+
+def _step_end(known, filled, width, stray, leg_px, last):
+    """A tight garment over legs that touch below it (hands on the hips, knees together) bridges the legs past its hem,
+    so the bridge never ends in one. Its hem is then a step: where, with the legs nowhere seen apart above, the
+    outline (its own, no arm) drops to ``HEM_STEP`` of its width or less within ``HEM_STEP_SPAN`` of the legs' height,
+    with next to nothing of the person left outside the narrower outline (``stray``: a row's person pixels outside
+    its outline; under a hem the legs touch, as one run): where the legs part below the crotch the run round their
+    middle shrinks to one leg, the other leg beside it. Legs taper (thighs to knees, calves to
+    ankles) far more gently over so short a span. The row just below the step, or None; ``last``: the lowest row a
+    hem may be found at."""
+    from scipy.ndimage import median_filter
+
+    s = max(HEM_PROBE_MIN_ROWS, int(round(HEM_STEP_SPAN * leg_px)))
+    open_rows = np.nonzero(known & (filled < OPEN_FILL))[0]
+    last = min(last, int(open_rows[0]) if len(open_rows) else len(width), len(width) - s - 1)
+    first = max(s, int(np.ceil(MIN_BRIDGED * leg_px)))
+    if last <= first:
+        return None
+    w = median_filter(width, size=3, mode="nearest")       # one ragged row of the mask is no step
+    r = np.arange(first, last)
+    hit = np.nonzero((w[r + s] < HEM_STEP * w[r - s]) & (stray[r + s] < (1 - HEM_STEP) * w[r + s]))[0]
+    if not len(hit):
+        return None
+    r0 = int(r[hit[0]])
+    # the hem: the steepest drop across the step
+    seg = w[r0 - s:r0 + s + 1]
+    return r0 - s + int(np.argmax(seg[:-1] - seg[1:])) + 1
+
+
 def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, camera, person_px):
     """The loose lower garment in the photo, or None. ``labels``: the body's part index per working-raster pixel
     (-1 empty); ``owner``: body_parts.owner_map; ``mask``/``camera``: the working raster's."""
@@ -165,8 +209,13 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     lo, hi = _runs_from(person, centre)
     width = np.where(lo >= 0, hi - lo, 0).astype(np.float64)
     flare = np.where((lo >= 0) & legs.any(1), np.minimum(leg_lo - lo, hi - leg_hi), -W).astype(np.float64)
+    # the outline of the trunk and legs alone: arms and hands on the hips or at the sides end in steps of their own
+    own = mask[rows] & ~np.isin(owner[rows], _ARMS) & ~np.isin(labels[rows], _ARMS)
+    olo, ohi = _runs_from(own, centre)
+    own_width = np.where(olo >= 0, ohi - olo, 0).astype(np.float64)
+    own_stray = own.sum(1) - np.where(olo >= 0, ohi - olo + 1, 0)
     # a bridge between the legs, else (legs overlapping in the view: walking, turned) an outline flaring beyond them;
-    # either must end in a hem
+    # either must end in a hem; else a tight garment's step over legs that touch below it
     stop = None
     knee_row = int(np.searchsorted(rows, y_hip + BRIDGE_START_MAX * leg_px))
     for end in (_bridge_end(known, bridged, filled, leg_px, knee_row),
@@ -175,22 +224,30 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
             stop = end
             break
     if stop is None:
+        stop = _step_end(known, filled, own_width, own_stray, leg_px,
+                          int(np.searchsorted(rows, y_hip + STEP_MAX * leg_px)))
+    if stop is None:
         return None
     end = stop - 1
-    # a floor-length garment stops where its outline narrows sharply below the knees (the shoes under the hem)
+    # a floor-length garment stops where its outline narrows sharply below the knees (the shoes under the hem), but
+    # not while, above the ankles, it still fills the gap between the legs: a skirt held out by a wide stance hangs
+    # lowest in the middle, its outline narrowing as its sides' hem rises with the legs
     run_max = np.maximum.accumulate(width)
     knee = np.searchsorted(rows, y_hip + KNEE_FRAC * leg_px)
-    narrow = np.nonzero((np.arange(len(rows)) >= knee) & (width < HEM_NARROWING * run_max))[0]
+    held_out = bridged & (rows < y_hip + STEP_MAX * leg_px)
+    narrow = np.nonzero((np.arange(len(rows)) >= knee) & (width < HEM_NARROWING * run_max) & ~held_out)[0]
     if len(narrow) and narrow[0] - 1 < end:
         end = max(int(narrow[0]) - 1, 0)
     top = max(0, int(round(y_hip - WAIST_ABOVE_FRAC * leg_px)))
     n_rows = end + 1
+    lo, hi = _beside_arms(lo[:n_rows], olo[:n_rows]), _beside_arms(hi[:n_rows], ohi[:n_rows])
     ys = np.concatenate([np.arange(top, r0), rows[:n_rows]]).astype(np.float64)
     # rows between the waist and the first garment row: the person's own outline there (hips and waist), at most as
-    # wide as the first garment row
+    # wide as the first garment row. A hand on the hip hides the outline: its rendered pixels count as the person's
+    # (as in the garment's rows), else the waist would pinch in at the hands and stand out as a ledge below them
     pre = r0 - top
     wrows = np.arange(top, r0)
-    wperson = mask[wrows] & ~(np.isin(owner[wrows], _ARMS) | np.isin(labels[wrows], _ARMS))
+    wperson = mask[wrows] & ~(np.isin(owner[wrows], _ARMS) & (labels[wrows] < 0))
     wlo, whi = _runs_from(wperson, np.full(pre, centre[0]))
     wlo = np.where(wlo >= 0, np.maximum(wlo, lo[0]), lo[0])
     whi = np.where(whi >= 0, np.minimum(whi, hi[0]), hi[0])
@@ -256,8 +313,9 @@ def build_garment(found, body_verts, vparts, camera):
     tq = np.interp(sq, arc, (ys - ys[0]) / max(ys[-1] - ys[0], 1.0))
     yq = np.interp(sq, arc, ys + 0.5)
     xc, rx, zc, rz = (np.interp(sq, arc, x) for x in (xc, rx, zc, rz))
-    # the waist ring tucks inside the hips
-    tuck = np.where(tq < WAIST_RING_T, WAIST_TUCK, 1.0)
+    # the waist ring tucks inside the hips, easing out smoothly over the band (a step would be a ledge round it)
+    e = np.clip(tq / WAIST_RING_T, 0.0, 1.0)
+    tuck = WAIST_TUCK + (1.0 - WAIST_TUCK) * e * e * (3 - 2 * e)
     rx, rz = rx * tuck, rz * tuck
     a = np.linspace(0.0, 2 * np.pi, SEGMENTS, endpoint=False)
     # each ring lies in the plane through the camera and its photo row; its left and right ends at the legs' depth
