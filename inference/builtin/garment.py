@@ -32,7 +32,8 @@ import numpy as np
 from ...rigging.body.parts import PARTS
 from ...geometry.camera import project
 from .tuning import (BRIDGE_FILL, BRIDGE_START_MAX, DEPTH_MARGIN, ENVELOPE_M, FLARE_FRAC, FLARE_TOL, GAP_START_FRAC,
-                     GARMENT_DEPTH_RATIO, HEM_NARROWING, HEM_PROBE, HEM_PROBE_MIN_ROWS, HEM_STEP, HEM_STEP_SPAN,
+                     GARMENT_DEPTH_RATIO, HEM_NARROWING, HEM_PROBE, HEM_PROBE_MIN_ROWS, HEM_SIDE_SHARE, HEM_STEP,
+                     HEM_STEP_SPAN,
                      KNEE_FRAC, MIN_BRIDGED, MIN_GAP_PX, MIN_GARMENT_ROWS, MIN_LEG_FRAC, OPEN_FILL, PELVIS_FADE,
                      PROFILE_SMOOTH_DIV, PROFILE_SMOOTH_MIN, REST_RADIUS, ROWS, ROW_SPACING_M, SEGMENTS, SIDE_BLEND,
                      SMOOTH_K, STEP_MAX, UNSEEN_MAX, WAIST_ABOVE_FRAC, WAIST_RING_T, WAIST_TUCK)
@@ -130,26 +131,33 @@ def _beside_arms(end, own_end):
     return end
 
 
-def _step_end(known, filled, width, stray, leg_px, last):
+def _step_end(known, filled, lo, hi, stray, leg_px, last):
     """A tight garment over legs that touch below it (hands on the hips, knees together) bridges the legs past its hem,
     so the bridge never ends in one. Its hem is then a step: where, with the legs nowhere seen apart above, the
     outline (its own, no arm) drops to ``HEM_STEP`` of its width or less within ``HEM_STEP_SPAN`` of the legs' height,
     with next to nothing of the person left outside the narrower outline (``stray``: a row's person pixels outside
     its outline; under a hem the legs touch, as one run): where the legs part below the crotch the run round their
     middle shrinks to one leg, the other leg beside it. Legs taper (thighs to knees, calves to
-    ankles) far more gently over so short a span. The row just below the step, or None; ``last``: the lowest row a
-    hem may be found at."""
+    ankles) far more gently over so short a span. A hem rings the garment, so the outline steps in from both sides
+    (each by at least ``HEM_SIDE_SHARE`` of the drop); a raised knee or a thigh turned across the other ends on one
+    side only. The row just below the step, or None; ``lo``/``hi``: the outline's ends per row (-1 none);
+    ``last``: the lowest row a hem may be found at."""
     from scipy.ndimage import median_filter
 
     s = max(HEM_PROBE_MIN_ROWS, int(round(HEM_STEP_SPAN * leg_px)))
+    width = np.where(lo >= 0, hi - lo, 0).astype(np.float64)
     open_rows = np.nonzero(known & (filled < OPEN_FILL))[0]
     last = min(last, int(open_rows[0]) if len(open_rows) else len(width), len(width) - s - 1)
     first = max(s, int(np.ceil(MIN_BRIDGED * leg_px)))
     if last <= first:
         return None
     w = median_filter(width, size=3, mode="nearest")       # one ragged row of the mask is no step
+    a, b = (median_filter(x.astype(np.float64), size=3, mode="nearest") for x in (lo, hi))
     r = np.arange(first, last)
-    hit = np.nonzero((w[r + s] < HEM_STEP * w[r - s]) & (stray[r + s] < (1 - HEM_STEP) * w[r + s]))[0]
+    drop = w[r - s] - w[r + s]
+    both = np.minimum(a[r + s] - a[r - s], b[r - s] - b[r + s]) >= HEM_SIDE_SHARE * drop
+    hit = np.nonzero((w[r + s] < HEM_STEP * w[r - s]) & (stray[r + s] < (1 - HEM_STEP) * w[r + s]) & both
+                     & (lo[r + s] >= 0) & (lo[r - s] >= 0))[0]
     if not len(hit):
         return None
     r0 = int(r[hit[0]])
@@ -212,7 +220,6 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
     # the outline of the trunk and legs alone: arms and hands on the hips or at the sides end in steps of their own
     own = mask[rows] & ~np.isin(owner[rows], _ARMS) & ~np.isin(labels[rows], _ARMS)
     olo, ohi = _runs_from(own, centre)
-    own_width = np.where(olo >= 0, ohi - olo, 0).astype(np.float64)
     own_stray = own.sum(1) - np.where(olo >= 0, ohi - olo + 1, 0)
     # a bridge between the legs, else (legs overlapping in the view: walking, turned) an outline flaring beyond them;
     # either must end in a hem; else a tight garment's step over legs that touch below it
@@ -224,7 +231,7 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
             stop = end
             break
     if stop is None:
-        stop = _step_end(known, filled, own_width, own_stray, leg_px,
+        stop = _step_end(known, filled, olo, ohi, own_stray, leg_px,
                           int(np.searchsorted(rows, y_hip + STEP_MAX * leg_px)))
     if stop is None:
         return None

@@ -87,6 +87,8 @@ HEM_STEP = 0.8            # a tight garment's hem over legs that touch below it:
                           # of its width or less (pshuman_3930 ~0.64, the tight-dress render ~0.4) …
 HEM_STEP_SPAN = 0.0125    # … within twice this (fraction of hip-to-ankle): crossed calves in trousers taper to 0.71
                           # over twice 0.025 but ~0.87 over twice this (render_skirt_cases); by hand (issue 27)
+HEM_SIDE_SHARE = 0.2      # … and each side of the outline steps in by at least this share of the drop (a hem rings
+                          # the garment; pshuman_pexels-zdmit's raised knee ends on one side only: a false skirt)
 STEP_MAX = 0.9            # … found no lower than this (fraction of hip-to-ankle below the hips): the feet step too;
                           # above it a garment that fills the legs' gap is not cut by HEM_NARROWING (issue 27)
 MIN_GAP_PX = 3            # narrower gaps say nothing (legs together)

@@ -1,7 +1,7 @@
 """Every skirt and dress is a skirt (issue 27), on renders with a known rest-pose truth
 (tests/fixtures/render_skirt_cases.py): a knee-length tight dress with the hands on the hips (the legs together, so
 no gap between them shows anywhere), a flared and a straight mid-calf skirt in a wide stance and a floor-length
-skirt while walking; trousers in a wide stance and trousers with the hands on the hips stay legs.
+skirt while walking; trousers in a wide stance, with the hands on the hips and with one knee raised stay legs.
 
 The truth is the renderer's own cloth ring on the same body at rest. The finished character's rest mesh is carried
 into the truth's frame by the similarity (Umeyama) that maps its rest body onto the true rest body (the same Anny
@@ -21,7 +21,8 @@ from character_from_photo.inference.photo.load import load_photo
 from character_from_photo.inference.photo.person import detect_person
 
 SKIRTS = ("tight_dress_hands_on_hips", "midi_skirt_wide_stance", "straight_midi_wide_stance", "floor_skirt_walking")
-LEGS = ("trousers_wide_stance", "trousers_hands_on_hips")
+LEGS = ("trousers_wide_stance", "trousers_hands_on_hips", "trousers_knee_raised")
+KNOWN_FALSE_SKIRT = ("trousers_knee_raised",)  # see test_a_raised_knee_stays_legs
 SLICE_M = 0.02
 
 
@@ -105,7 +106,16 @@ def test_a_tight_dress_is_found_on_the_first_fit_with_its_hem_where_the_photo_sh
 
 def test_every_skirt_is_found_and_trousers_stay_legs(cases):
     for name, (item, rec, _) in cases.items():
-        assert (rec.garment is not None) == (name in SKIRTS), f"{name}: garment found {rec.garment is not None}"
+        if name not in KNOWN_FALSE_SKIRT:
+            assert (rec.garment is not None) == (name in SKIRTS), f"{name}: garment found {rec.garment is not None}"
+
+
+# a known gap: one knee raised across the standing leg, the legs overlapping in the view, still reads as a skirt with
+# its hem at the raised knee (hem at 0.50 of the legs), with or without the two-sided hem step (HEM_SIDE_SHARE,
+# which keeps pshuman_pexels-zdmit's raised knee a leg); the next step of issue 27
+@pytest.mark.xfail(strict=True, reason="a raised knee across the other leg reads as a skirt's hem")
+def test_a_raised_knee_stays_legs(cases):
+    assert cases["trousers_knee_raised"][1].garment is None
 
 
 # known gaps, measured (issue 27's drape solve is the next step): the walking floor-length skirt's rings are level
