@@ -36,7 +36,7 @@ CALIBRATED = {
     "back_colour_pct": "max", "back_excess_pct": "max", "foreign_colour_pct": "max", "front_colour_de": "max", "face_colour_de": "max",
     "skin_hue_off_deg": "max", "legs_split_pct": "max", "legs_joined_pct": "max", "hem_offset_pct": "max",
     "hip_bulge": "max", "limb_visibility": "min", "facing_deg": "max", "leg_extension": "min",
-    "person_height_px": "min", "face_found": "min", "hand_face_dist": "min",
+    "person_height_px": "min", "face_found": "min", "hand_face_dist": "min", "facing_unfaced_deg": "max",
 }
 
 
@@ -109,7 +109,7 @@ def score(rows, th, penalty):
 # behind, crouching or sitting) means starting again. Texture and garment flaws are repaired (fix-up), and a small
 # person or a face not found degrade a character that may still be kept (tfjs_pose, a keep, has both), so those
 # vote usable only
-POOR_CHECKS = ("facing_deg", "leg_extension")
+POOR_CHECKS = ("facing_deg", "facing_unfaced_deg", "leg_extension")
 LEVEL_CODE = {"poor": 0, "usable": 1, "good": 2}
 
 

@@ -6,6 +6,9 @@ Rows ``(name, value, sentence)`` for ``quality.assess`` to grade:
   when a limb is hidden by an object, another person or the frame.
 - ``facing_deg``: which way the body faces, from the world landmarks' shoulder and hip lines (0° front, 90° side,
   180° back): a side or back view leaves the front guessed.
+- ``facing_unfaced_deg``: ``facing_deg`` again, given only when the face mesh did not find the face: the turn is
+  then confirmed by a second witness (a face in view is found at any turn the fit reads as side-on), and the
+  front and face were both guessed. The fit's turn alone is noisy between 40° and 75°.
 - ``leg_extension``: the straighter leg's hip-to-ankle drop over its length (1 standing, ~0.5 crouching or
   sitting): a folded body un-poses badly.
 - ``torso_upright``: the torso's vertical share (1 upright, 0 lying).
@@ -25,6 +28,8 @@ _HANDS = (15, 16, 17, 18, 19, 20, 21, 22)
 def pose_checks(landmarks2d, visibility, world, fit_numbers, height_px):
     rows = []
     vis = None if visibility is None else np.clip(np.asarray(visibility, dtype=np.float64), 0.0, 1.0)
+    src = (fit_numbers or {}).get("face_source")
+    faced = src == "face mesh" and vis is not None and vis[0] >= 0.5  # the face mesh found the face in view
     if vis is not None:
         lv = float(vis[list(_LIMBS)].mean())
         low = [i for i in _LIMBS if vis[i] < 0.5]
@@ -37,9 +42,15 @@ def pose_checks(landmarks2d, visibility, world, fit_numbers, height_px):
         across = (w[11] - w[12]) + (w[23] - w[24])  # the person's right → left
         facing = float(np.degrees(np.arccos(np.clip(across[0] / max(np.hypot(across[0], across[2]), 1e-9), -1, 1))))
         view = "from behind" if facing > 120 else "from the side"
-        rows.append(("facing_deg", round(facing, 1),
-                     f"Pose: the photo shows the person {view} (turned {facing:.0f}° from the camera): the front "
-                     "and face were guessed. Use a photo taken from the front."))
+        if faced:
+            rows.append(("facing_deg", round(facing, 1),
+                         f"Pose: the photo shows the person {view} (turned {facing:.0f}° from the camera): the far "
+                         "side was guessed. Use a photo taken from the front."))
+        else:  # one warning: the unfaced row's
+            rows.append(("facing_deg", round(facing, 1), None))
+            rows.append(("facing_unfaced_deg", round(facing, 1),
+                         f"Pose: the photo shows the person {view} (turned {facing:.0f}° from the camera) and no "
+                         "face was found: the front and the face were guessed. Use a photo taken from the front."))
         ext = []
         for hip, knee, ankle in ((23, 25, 27), (24, 26, 28)):
             length = np.linalg.norm(w[knee] - w[hip]) + np.linalg.norm(w[ankle] - w[knee])
@@ -56,7 +67,6 @@ def pose_checks(landmarks2d, visibility, world, fit_numbers, height_px):
         rows.append(("person_height_px", round(float(height_px), 1),
                      f"Photo: the person is only {height_px:.0f} pixels tall: the texture is blurred and the fit "
                      "coarse. Use a larger photo, or one where the person fills more of the frame."))
-    src = (fit_numbers or {}).get("face_source")
     if src is not None and vis is not None and vis[0] >= 0.5:
         rows.append(("face_found", 1 if src == "face mesh" else 0,
                      "Face: the face mesh did not find the face, so the face was placed from the pose landmarks "

@@ -83,7 +83,7 @@ def test_true_colours_pass_every_check(built):
     for name, (ch, person, numbers, rgb, _) in built.items():
         q = _assess(ch, person, numbers, rgb)
         for check in ("back_colour_pct", "back_excess_pct", "foreign_colour_pct", "front_colour_de", "face_colour_de",
-                      "skin_hue_off_deg", "hip_bulge", "limb_visibility", "facing_deg", "leg_extension",
+                      "skin_hue_off_deg", "hip_bulge", "limb_visibility", "facing_deg", "facing_unfaced_deg", "leg_extension",
                       "torso_upright", "hand_face_dist", "legs_split_pct", "legs_joined_pct", "hem_offset_pct"):
             if check in q["checks"]:
                 assert _grade(q, check) == "good", (name, check, q["checks"][check])
@@ -184,7 +184,15 @@ def test_pose_confidence(built):
     ch, person, numbers, rgb, _ = built["a_pose_average"]
     w = np.array(person.world, dtype=np.float64)
     back = w * (-1.0, 1.0, -1.0)
-    assert _grade(_assess(ch, person, numbers, rgb, world=back), "facing_deg") != "good"
+    q = _assess(ch, person, dict(numbers, face_source="pose"), rgb, world=back)
+    assert q["checks"]["facing_unfaced_deg"]["grade"] == "poor" and q["verdict"] == "poor"
+    assert "no face was found" in q["checks"]["facing_unfaced_deg"]["warning"]
+    # turned 70° with the face found in view: the turn warns (the far side was guessed) and does not reject
+    a = np.radians(70.0)
+    turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    q = _assess(ch, person, dict(numbers, face_source="face mesh"), rgb, world=w @ turn.T)
+    assert "facing_unfaced_deg" not in q["checks"] and q["checks"]["facing_deg"]["value"] > 60.0
+    assert _grade(q, "facing_deg") == "flagged" and q["verdict"] != "poor", q["warnings"]
     crouch = w.copy()
     for hip, knee, ankle in ((23, 25, 27), (24, 26, 28)):
         thigh = np.linalg.norm(w[knee] - w[hip])
