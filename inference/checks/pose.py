@@ -7,8 +7,8 @@ Rows ``(name, value, sentence)`` for ``quality.assess`` to grade:
 - ``facing_deg``: which way the body faces, from the world landmarks' shoulder and hip lines (0° front, 90° side,
   180° back): a side or back view leaves the front guessed.
 - ``facing_unfaced_deg``: ``facing_deg`` again, given only when the face mesh did not find the face: the turn is
-  then confirmed by a second witness (a face in view is found at any turn the fit reads as side-on), and the
-  front and face were both guessed. The fit's turn alone is noisy between 40° and 75°.
+  then confirmed by a second witness (on the dev photos the face mesh found every face in view, at turns the fit
+  read up to 61°), and the front and face were both guessed. The fit's turn alone is noisy between 40° and 75°.
 - ``leg_extension``: the straighter leg's hip-to-ankle drop over its length (1 standing, ~0.5 crouching or
   sitting): a folded body un-poses badly.
 - ``torso_upright``: the torso's vertical share (1 upright, 0 lying).
