@@ -131,7 +131,7 @@ def _beside_arms(end, own_end):
     return end
 
 
-def _step_end(known, filled, lo, hi, stray, leg_px, last):
+def _step_end(known, filled, lo, hi, stray, flare, leg_px, last):
     """A tight garment over legs that touch below it (hands on the hips, knees together) bridges the legs past its hem,
     so the bridge never ends in one. Its hem is then a step: where, with the legs nowhere seen apart above, the
     outline (its own, no arm) drops to ``HEM_STEP`` of its width or less within ``HEM_STEP_SPAN`` of the legs' height,
@@ -140,7 +140,10 @@ def _step_end(known, filled, lo, hi, stray, leg_px, last):
     middle shrinks to one leg, the other leg beside it. Legs taper (thighs to knees, calves to
     ankles) far more gently over so short a span. A hem rings the garment, so the outline steps in from both sides
     (each by at least ``HEM_SIDE_SHARE`` of the drop); a raised knee or a thigh turned across the other ends on one
-    side only. The row just below the step, or None; ``lo``/``hi``: the outline's ends per row (-1 none);
+    side only. And a garment stands off the legs: just above its hem the outline lies beyond the fitted legs on both
+    sides (``flare`` > 0 over the step's upper half), where a raised knee's foreshortened thigh is the legs' own
+    outline (the fitted legs reach past it). The row just below the step, or None; ``lo``/``hi``: the outline's
+    ends per row (-1 none); ``flare``: the outline's reach beyond the fitted legs on its nearer side (px);
     ``last``: the lowest row a hem may be found at."""
     from scipy.ndimage import median_filter
 
@@ -156,8 +159,11 @@ def _step_end(known, filled, lo, hi, stray, leg_px, last):
     r = np.arange(first, last)
     drop = w[r - s] - w[r + s]
     both = np.minimum(a[r + s] - a[r - s], b[r - s] - b[r + s]) >= HEM_SIDE_SHARE * drop
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    off = np.median(sliding_window_view(np.pad(flare, (s, 0), mode="edge"), s), axis=1)[:len(flare)]  # rows k-s..k-1
     hit = np.nonzero((w[r + s] < HEM_STEP * w[r - s]) & (stray[r + s] < (1 - HEM_STEP) * w[r + s]) & both
-                     & (lo[r + s] >= 0) & (lo[r - s] >= 0))[0]
+                     & (off[r] > 0) & (lo[r + s] >= 0) & (lo[r - s] >= 0))[0]
     if not len(hit):
         return None
     r0 = int(r[hit[0]])
@@ -231,7 +237,7 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
             stop = end
             break
     if stop is None:
-        stop = _step_end(known, filled, olo, ohi, own_stray, leg_px,
+        stop = _step_end(known, filled, olo, ohi, own_stray, flare, leg_px,
                           int(np.searchsorted(rows, y_hip + STEP_MAX * leg_px)))
     if stop is None:
         return None

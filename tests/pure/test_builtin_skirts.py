@@ -22,7 +22,6 @@ from character_from_photo.inference.photo.person import detect_person
 
 SKIRTS = ("tight_dress_hands_on_hips", "midi_skirt_wide_stance", "straight_midi_wide_stance", "floor_skirt_walking")
 LEGS = ("trousers_wide_stance", "trousers_hands_on_hips", "trousers_knee_raised")
-KNOWN_FALSE_SKIRT = ("trousers_knee_raised",)  # see test_a_raised_knee_stays_legs
 SLICE_M = 0.02
 
 
@@ -106,15 +105,13 @@ def test_a_tight_dress_is_found_on_the_first_fit_with_its_hem_where_the_photo_sh
 
 def test_every_skirt_is_found_and_trousers_stay_legs(cases):
     for name, (item, rec, _) in cases.items():
-        if name not in KNOWN_FALSE_SKIRT:
-            assert (rec.garment is not None) == (name in SKIRTS), f"{name}: garment found {rec.garment is not None}"
+        assert (rec.garment is not None) == (name in SKIRTS), f"{name}: garment found {rec.garment is not None}"
 
 
-# a known gap: one knee raised across the standing leg, the legs overlapping in the view, still reads as a skirt with
-# its hem at the raised knee (hem at 0.50 of the legs), with or without the two-sided hem step (HEM_SIDE_SHARE,
-# which keeps pshuman_pexels-zdmit's raised knee a leg); the next step of issue 27
-@pytest.mark.xfail(strict=True, reason="a raised knee across the other leg reads as a skirt's hem")
 def test_a_raised_knee_stays_legs(cases):
+    """One knee raised across the standing leg, the legs overlapping in the view: the outline steps in below the
+    raised knee from both sides, as under a tight dress's hem; but there the fitted legs reach past the outline
+    (the foreshortened thigh is the legs' own outline), where a dress stands off them."""
     assert cases["trousers_knee_raised"][1].garment is None
 
 
