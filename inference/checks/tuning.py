@@ -55,9 +55,10 @@ LIMITS = {
     # (of 1 px: 25, 24); the hands left out 25/34. Kept as it is.
     "front_colour_de": ("max", 13.9, None),  # a seen part's texture this far (median Lab ΔE) from the photo: fix-up
     # Turned from the camera with no face found (a side or back view both witnesses agree on): reject. Chosen at
-    # stop 36 by the same tool on the 34 captures of main 3868fe0, among facing_deg (66.0 before) and this; it took
-    # this one (40.7, rounded), between a keep with no face found facing 11° and a reject at 71°. The fit's turn
-    # alone put a rated fix-up with its face found at 61° beside rejects at 71°; held out, LOO 28 → 31 of 34.
+    # stop 36 by the same tool, among facing_deg (66.0 before) and this, on the 34 captures of b458a25 and again on
+    # fresh ones of 3d0aac7: it took this one (40.7, rounded), between a keep with no face found facing 11° and a
+    # reject at 71°. The fit's turn alone put a rated fix-up with its face found at 61° beside rejects at 71°.
+    # Held out: LOO 28 → 31 of 34, 5-fold 28 → 30; no reject called good, no keep called poor.
     "facing_unfaced_deg": ("max", None, 41.0),
 }
 # Checks that warn but do not vote: beyond this (direction, limit) their warning is given, the verdict is left to
