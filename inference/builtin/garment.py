@@ -131,7 +131,7 @@ def _beside_arms(end, own_end):
     return end
 
 
-def _step_end(known, filled, lo, hi, stray, flare, leg_px, last):
+def _step_end(known, filled, lo, hi, stray, leg_lo, leg_hi, leg_px, last):
     """A tight garment over legs that touch below it (hands on the hips, knees together) bridges the legs past its hem,
     so the bridge never ends in one. Its hem is then a step: where, with the legs nowhere seen apart above, the
     outline (its own, no arm) drops to ``HEM_STEP`` of its width or less within ``HEM_STEP_SPAN`` of the legs' height,
@@ -141,10 +141,11 @@ def _step_end(known, filled, lo, hi, stray, flare, leg_px, last):
     ankles) far more gently over so short a span. A hem rings the garment, so the outline steps in from both sides
     (each by at least ``HEM_SIDE_SHARE`` of the drop); a raised knee or a thigh turned across the other ends on one
     side only. And a garment stands off the legs: just above its hem the outline lies beyond the fitted legs on both
-    sides (``flare`` > 0 over the step's upper half), where a raised knee's foreshortened thigh is the legs' own
-    outline (the fitted legs reach past it). The row just below the step, or None; ``lo``/``hi``: the outline's
-    ends per row (-1 none); ``flare``: the outline's reach beyond the fitted legs on its nearer side (px);
-    ``last``: the lowest row a hem may be found at."""
+    sides (its reach past them, on the nearer side, > 0 over the step's upper half), where a raised knee's
+    foreshortened thigh is the legs' own outline (the fitted legs reach past it). The row just below the step, or
+    None; ``lo``/``hi``: the outline's ends per row (-1 none); ``leg_lo``/``leg_hi``: the fitted legs' extent per
+    row; ``last``: the lowest row a hem may be found at."""
+    from numpy.lib.stride_tricks import sliding_window_view
     from scipy.ndimage import median_filter
 
     s = max(HEM_PROBE_MIN_ROWS, int(round(HEM_STEP_SPAN * leg_px)))
@@ -159,9 +160,8 @@ def _step_end(known, filled, lo, hi, stray, flare, leg_px, last):
     r = np.arange(first, last)
     drop = w[r - s] - w[r + s]
     both = np.minimum(a[r + s] - a[r - s], b[r - s] - b[r + s]) >= HEM_SIDE_SHARE * drop
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    off = np.median(sliding_window_view(np.pad(flare, (s, 0), mode="edge"), s), axis=1)[:len(flare)]  # rows k-s..k-1
+    reach = np.where((lo >= 0) & (leg_hi >= 0), np.minimum(leg_lo - lo, hi - leg_hi), -1).astype(np.float64)
+    off = np.median(sliding_window_view(np.pad(reach, (s, 0), mode="edge"), s), axis=1)[:len(reach)]  # rows k-s..k-1
     hit = np.nonzero((w[r + s] < HEM_STEP * w[r - s]) & (stray[r + s] < (1 - HEM_STEP) * w[r + s]) & both
                      & (off[r] > 0) & (lo[r + s] >= 0) & (lo[r - s] >= 0))[0]
     if not len(hit):
@@ -237,7 +237,7 @@ def find_lower_garment(body_verts, joints, joint_names, labels, owner, mask, cam
             stop = end
             break
     if stop is None:
-        stop = _step_end(known, filled, olo, ohi, own_stray, flare, leg_px,
+        stop = _step_end(known, filled, olo, ohi, own_stray, leg_lo, leg_hi, leg_px,
                           int(np.searchsorted(rows, y_hip + STEP_MAX * leg_px)))
     if stop is None:
         return None

@@ -83,8 +83,8 @@ def test_true_colours_pass_every_check(built):
     for name, (ch, person, numbers, rgb, _) in built.items():
         q = _assess(ch, person, numbers, rgb)
         for check in ("back_colour_pct", "back_excess_pct", "foreign_colour_pct", "front_colour_de", "face_colour_de",
-                      "skin_hue_off_deg", "hip_bulge", "limb_visibility", "facing_deg", "facing_unfaced_deg", "leg_extension",
-                      "torso_upright", "hand_face_dist", "legs_split_pct", "legs_joined_pct", "hem_offset_pct"):
+                      "skin_hue_off_deg", "hip_bulge", "limb_visibility", "facing_deg", "facing_unfaced_deg",
+                      "leg_extension", "torso_upright", "hand_face_dist", "legs_split_pct", "legs_joined_pct", "hem_offset_pct"):
             if check in q["checks"]:
                 assert _grade(q, check) == "good", (name, check, q["checks"][check])
         assert "back_colour_pct" in q["checks"] and "front_colour_de" in q["checks"] and "facing_deg" in q["checks"]
